@@ -1,0 +1,72 @@
+"""Measurements: what the tracker fits the body model to, all in the fixed frame (paper section 5.1).
+
+Three kinds, each with a sensor id and a weight (paper section 6: a weight says how accurate the
+sensor is; it never multiplies computation):
+
+- free 3D points (ToF, stereo, laser): the tracker decides which limb, if any, they belong to;
+- rays from 2D image features (skin-colour blobs for face and hands, or keypoints recorded in the
+  log): the closest point on the ray to the limb's reference point becomes the target;
+- pre-assigned 3D points, already labelled with a limb.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["DEFAULT_WEIGHTS", "Measurements"]
+
+# Paper section 7: 3D points w = 1.0, face tracker w = 30, hand tracker w = 20. The laser's weight
+# is ours (see README "Sensor weights"): a SICK beam is more accurate (about 1 cm) than a ToF
+# pixel (several cm at 3 m), so it counts twice.
+DEFAULT_WEIGHTS: dict[str, float] = {"tof": 1.0, "stereo": 0.8, "laser": 2.0, "face": 30.0, "hand": 20.0}
+
+
+def _empty(shape: tuple[int, ...], dtype: type = np.float64) -> np.ndarray:
+    return np.zeros(shape, dtype=dtype)
+
+
+@dataclass(frozen=True)
+class Measurements:
+    """All measurements of one frame.
+
+    Free points: `points_xyz` (N, 3) float64 metres; `point_weights` (N,) float64;
+    `point_sensor` (N,) int16 index into `sensor_names`.
+
+    Rays: `ray_origins_xyz` (M, 3), `ray_directions_xyz` (M, 3) unit vectors, `ray_weights` (M,),
+    `ray_features` length-M tuple of feature names ("face", "hand", "l_hand", "r_hand", an H-Anim
+    joint name, or "skin"); the tracker associates an unlabelled "hand" with the nearer hand, and a
+    "skin" candidate blob (paper 3.1: all skin-candidate regions are handed on) with the face or a
+    hand by proximity of the ray to their reference points, or drops it. `ray_weights` of a "skin"
+    candidate is NaN: the tracker gives it the face or hand weight of the feature it is assigned to.
+    `ray_sizes_px` (M,) blob area in pixels (0 for keypoints), a hint for the association.
+
+    Pre-assigned points: `labelled_xyz` (K, 3), `labelled_limbs` length-K tuple of limb names,
+    `labelled_weights` (K,).
+
+    `counts` maps a sensor name to how many measurements it gave this frame (after validity
+    filtering, before the tracker's box filters).
+    """
+
+    points_xyz: np.ndarray = field(default_factory=lambda: _empty((0, 3)))
+    point_weights: np.ndarray = field(default_factory=lambda: _empty((0,)))
+    point_sensor: np.ndarray = field(default_factory=lambda: _empty((0,), np.int16))
+    sensor_names: tuple[str, ...] = ()
+    ray_origins_xyz: np.ndarray = field(default_factory=lambda: _empty((0, 3)))
+    ray_directions_xyz: np.ndarray = field(default_factory=lambda: _empty((0, 3)))
+    ray_weights: np.ndarray = field(default_factory=lambda: _empty((0,)))
+    ray_features: tuple[str, ...] = ()
+    ray_sizes_px: np.ndarray = field(default_factory=lambda: _empty((0,)))
+    labelled_xyz: np.ndarray = field(default_factory=lambda: _empty((0, 3)))
+    labelled_limbs: tuple[str, ...] = ()
+    labelled_weights: np.ndarray = field(default_factory=lambda: _empty((0,)))
+    counts: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def n_points(self) -> int:
+        return int(self.points_xyz.shape[0])
+
+    @property
+    def n_rays(self) -> int:
+        return int(self.ray_origins_xyz.shape[0])
