@@ -170,6 +170,10 @@ class SensorSource:
     schema_name: str
     frame_id: str | None
     alternatives: tuple[str, ...] = ()  # other topics of the same sensor that were not used
+    # Added by ingest: what the source is ("depth image 16UC1 176x144", "point cloud 640x480 organized",
+    # "compressed jpeg") and the calibration channel paired with an image source.
+    detail: str = ""
+    calibration_topic: str | None = None
 
 
 @dataclass(frozen=True)
@@ -184,6 +188,14 @@ class LogInventory:
     tf_frames: tuple[str, ...]
     fixed_frame: str | None
     problems: tuple[Problem, ...] = field(default=())
+    # Added by ingest: the MCAP profile ("ros2", "ros1", ""), whether the file's index was usable (False:
+    # read record by record), the up direction in the fixed frame, and notes on choices made (why a
+    # channel was not used, how the fixed frame was chosen).
+    profile: str = ""
+    indexed: bool = True
+    up_fixed: tuple[float, float, float] | None = None
+    notes: tuple[str, ...] = ()
+    message_count: int = 0
 
     @property
     def duration_s(self) -> float:

@@ -11,16 +11,25 @@ sensor is; it never multiplies computation):
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
+from importlib import resources
 
 import numpy as np
 
 __all__ = ["DEFAULT_WEIGHTS", "Measurements"]
 
-# Paper section 7: 3D points w = 1.0, face tracker w = 30, hand tracker w = 20. The laser's weight
-# is ours (see README "Sensor weights"): a SICK beam is more accurate (about 1 cm) than a ToF
-# pixel (several cm at 3 m), so it counts twice.
-DEFAULT_WEIGHTS: dict[str, float] = {"tof": 1.0, "stereo": 0.8, "laser": 2.0, "face": 30.0, "hand": 20.0}
+
+def _shipped_weights() -> dict[str, float]:
+    text = resources.files("voodoo_cli.data").joinpath("sensor-settings.json").read_text("utf-8")
+    return {name: float(w) for name, w in json.loads(text)["weights"].items()}
+
+
+# One source: the "weights" of the shipped `voodoo_cli/data/sensor-settings.json` (docs/sensors.md).
+# Paper section 7: 3D points w = 1.0, face tracker w = 30, hand tracker w = 20. Laser and stereo are
+# ours: a SICK beam (about 1 cm) is more accurate than a ToF pixel (several cm at 3 m), so it counts
+# twice; stereo slightly below ToF (paper section 6). Keys: tof, stereo, laser, face, hand, keypoint.
+DEFAULT_WEIGHTS: dict[str, float] = _shipped_weights()
 
 
 def _empty(shape: tuple[int, ...], dtype: type = np.float64) -> np.ndarray:
@@ -62,6 +71,11 @@ class Measurements:
     labelled_limbs: tuple[str, ...] = ()
     labelled_weights: np.ndarray = field(default_factory=lambda: _empty((0,)))
     counts: dict[str, int] = field(default_factory=dict)
+    # The weight a "skin" candidate ray takes once the tracker assigns it to the face or a hand
+    # (the sensor settings' face/hand weights; defaults from the shipped settings).
+    feature_weights: dict[str, float] = field(
+        default_factory=lambda: {"face": DEFAULT_WEIGHTS["face"], "hand": DEFAULT_WEIGHTS["hand"]}
+    )
 
     @property
     def n_points(self) -> int:

@@ -1,0 +1,87 @@
+"""Frames per second of `track_log` on the sample logs, with the median seconds of every stage.
+
+    python benchmarks/bench_track.py                      # sample_logs/*.mcap
+    python benchmarks/bench_track.py my.mcap --repeat 3   # other logs; best of 3 runs
+
+Every log is tracked twice in the same process: the baseline (ToF only, `--sensors tof`) and all
+sensors (the default). The figures are ratios against the baseline of the same run, so they compare
+across machines; absolute frames per second are printed too. Per-stage figures are medians over the
+frames of the timing CSV the run wrote (milliseconds per frame), and per ICP step from the steps CSV.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+VARIANTS = {
+    "tof only (baseline)": {"sensors": frozenset({"tof"})},
+    "all sensors": {},
+}
+
+
+def _median(values) -> float:
+    values = [v for v in values if v is not None]
+    return statistics.median(values) if values else float("nan")
+
+
+def _run(log: Path, out: Path, options) -> tuple[object, list[dict], list[dict]]:
+    from voodoo_cli.outputs.timing import read_table_records
+    from voodoo_cli.pipeline import output_paths, track_log
+
+    report = track_log(log, out, options)
+    if report.status == "failed":
+        raise SystemExit(f"bench_track: {report.error}")
+    paths = output_paths(log, out)
+    return report, read_table_records(paths.timing, "timing"), read_table_records(paths.steps, "steps")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("logs", nargs="*", type=Path, help="MCAP logs (default: sample_logs/*.mcap)")
+    parser.add_argument("--repeat", type=int, default=1, help="runs per variant; the fastest counts")
+    parser.add_argument("--end", type=float, default=None, help="track only the first END seconds of each log")
+    args = parser.parse_args(argv)
+
+    from voodoo_cli.pipeline_config import TrackOptions
+    from voodoo_cli.tracking.types import STAGES, STEP_STAGES
+
+    logs = args.logs or sorted((ROOT / "sample_logs").glob("*.mcap"))
+    if not logs:
+        print("bench_track: no logs (sample_logs/*.mcap is empty; make them with `voodoo simulate`)", file=sys.stderr)
+        return 1
+    stage_cols = ["s_measurements", *(f"s_{s}" for s in STAGES), "s_total"]
+    print(f"{'log':<16} {'variant':<20} {'frames':>6} {'fps':>7} {'ratio':>6} {'steps':>5} "
+          + " ".join(f"{c[2:]:>9}" for c in stage_cols) + "   (median ms per frame)")
+    with tempfile.TemporaryDirectory(prefix="bench_track_") as tmp:
+        for log in logs:
+            baseline_fps = None
+            for name, changes in VARIANTS.items():
+                options = TrackOptions(force=True, end_s=args.end, **changes)
+                best = None
+                for _ in range(max(1, args.repeat)):
+                    run = _run(log, Path(tmp) / name.replace(" ", "_"), options)
+                    if best is None or run[0].fps > best[0].fps:
+                        best = run
+                report, frames, steps = best
+                baseline_fps = baseline_fps or report.fps
+                ratio = report.fps / baseline_fps if baseline_fps else float("nan")
+                medians = [1e3 * _median(r[c] for r in frames) for c in stage_cols]
+                print(f"{log.stem:<16} {name:<20} {report.frames:>6} {report.fps:>7.1f} {ratio:>6.2f} "
+                      f"{report.mean_icp_steps:>5.2f} " + " ".join(f"{m:>9.3f}" for m in medians))
+                if steps:
+                    per_step = {c: 1e6 * _median(r[f"s_{c}"] for r in steps) for c in STEP_STAGES}
+                    n = _median(r["n_measurements"] for r in steps)
+                    us = 1e6 * _median(r["s_step"] for r in steps)
+                    print(f"{'':<16} {'  per ICP step':<20} median {n:.0f} measurements, {us:.0f} us/step: "
+                          + ", ".join(f"{k} {v:.0f} us" for k, v in per_step.items()))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

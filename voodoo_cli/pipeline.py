@@ -1,0 +1,477 @@
+"""`voodoo track` for one log: ingest -> measurements -> tracker -> the three output files.
+
+Per log `NAME.mcap` the outputs in `out_dir` are `NAME.poses.jsonl`, `NAME.timing.csv` and
+`NAME.steps.csv` (docs/contracts.md). All three stream to `*.partial` files and are renamed only when
+the whole log has been tracked, the poses file last: an interrupted run (Ctrl-C, a crash) leaves no
+half file, and a poses file is only ever beside the reports of the same run. A rerun skips a log whose
+three files exist and whose poses header carries the same settings fingerprint (`run.settings_sha256`,
+see `pipeline_config.ResolvedRun.settings_sha256`); `force` redoes it.
+
+A log that cannot be read becomes a failed `LogReport` (one line naming the file), never an
+exception, so that a batch goes on. A truncated log (the reader stops early with an `InputError`,
+or reports a problem of severity "error") keeps what was read: complete outputs for the readable
+frames, a warning, and the report's exit code 3.
+
+Many logs: `voodoo_cli/batch.py`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import time
+import traceback
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+from voodoo_cli.errors import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_OK, InputError, LogFormatError, VoodooError
+from voodoo_cli.pipeline_config import ALL_SENSORS, ResolvedRun, TrackOptions, header_roles, resolve
+
+__all__ = [
+    "LogReport",
+    "OutputPaths",
+    "ProgressSink",
+    "TrackOptions",
+    "output_paths",
+    "outputs_complete",
+    "track_log",
+]
+
+POSES_SUFFIX = ".poses.jsonl"
+TIMING_SUFFIX = ".timing.csv"
+STEPS_SUFFIX = ".steps.csv"
+
+class ProgressSink(Protocol):
+    """What `track_log` / `track_logs` tell a progress display. Every method is optional."""
+
+    def log_started(self, log: str, total_frames: int) -> None: ...
+    def frame_done(self, log: str) -> None: ...
+    def log_finished(self, report: LogReport) -> None: ...
+
+
+@dataclass(frozen=True)
+class OutputPaths:
+    """The three output files of one log."""
+
+    poses: Path
+    timing: Path
+    steps: Path
+
+    def all(self) -> tuple[Path, Path, Path]:
+        return (self.poses, self.timing, self.steps)
+
+
+@dataclass(frozen=True)
+class LogReport:
+    """What happened to one log.
+
+    `status`: "tracked" (outputs written), "skipped" (outputs already complete for these settings),
+    "truncated" (the log ended early; outputs written for what was read; exit code 3) or "failed"
+    (no outputs; `error` says why). `frames` counts frames written; `tracked_frames` those whose status
+    is not "lost"; `seconds` the wall time of reading and tracking.
+    """
+
+    log: str
+    status: str
+    exit_code: int = EXIT_OK
+    frames: int = 0
+    tracked_frames: int = 0
+    mean_icp_steps: float = 0.0
+    seconds: float = 0.0
+    poses_path: str | None = None
+    outputs: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
+    error: str | None = None
+    traceback: str | None = None  # internal errors (bugs) only
+
+    @property
+    def ok(self) -> bool:
+        return self.exit_code == EXIT_OK
+
+    @property
+    def fps(self) -> float:
+        return self.frames / self.seconds if self.seconds > 0 else 0.0
+
+    @property
+    def tracked_percent(self) -> float:
+        return 100.0 * self.tracked_frames / self.frames if self.frames else 0.0
+
+    def summary(self) -> str:
+        """One line for the console."""
+        if self.status == "failed":
+            return f"{self.log}: failed: {self.error}"
+        if self.status == "skipped":
+            return f"{self.log}: skipped, outputs complete for these settings -> {self.poses_path} (--force redoes)"
+        text = (
+            f"{self.log}: {self.frames} frames, {self.tracked_percent:.1f}% tracked, "
+            f"{self.mean_icp_steps:.2f} ICP steps/frame, {self.fps:.1f} frames/s -> {self.poses_path}"
+        )
+        return text + (" (log truncated)" if self.status == "truncated" else "")
+
+
+def output_paths(log: Path, out_dir: Path) -> OutputPaths:
+    """`out_dir/STEM.poses.jsonl` etc., STEM being the log's file name without `.mcap`."""
+    stem = Path(log).name
+    if stem.lower().endswith(".mcap"):
+        stem = stem[: -len(".mcap")]
+    out_dir = Path(out_dir)
+    return OutputPaths(
+        poses=out_dir / f"{stem}{POSES_SUFFIX}",
+        timing=out_dir / f"{stem}{TIMING_SUFFIX}",
+        steps=out_dir / f"{stem}{STEPS_SUFFIX}",
+    )
+
+
+def log_identity(log: Path) -> dict[str, Any]:
+    """What fingerprints the input log itself: its size and modification time (cheap; no hashing)."""
+    st = Path(log).stat()
+    return {"size_bytes": st.st_size, "mtime_ns": st.st_mtime_ns}
+
+
+def _read_header(path: Path) -> dict[str, Any] | None:
+    try:
+        with open(path, encoding="utf-8") as handle:
+            header = json.loads(handle.readline())
+    except (OSError, ValueError):
+        return None
+    return header if isinstance(header, dict) else None
+
+
+def outputs_complete(paths: OutputPaths, settings_sha256: str) -> bool:
+    """True when all three files exist and the poses header carries `settings_sha256`."""
+    if not all(p.is_file() for p in paths.all()):
+        return False
+    header = _read_header(paths.poses)
+    run = (header or {}).get("run") or {}
+    return isinstance(run, dict) and run.get("settings_sha256") == settings_sha256
+
+
+# --- the pieces other parts provide; looked up at call time so tests can put fakes in their place ---
+
+
+def _open_log(path: Path, options: TrackOptions, start_ns: int | None, end_ns: int | None):
+    from voodoo_cli.ingest import open_log
+
+    return open_log(
+        path,
+        tof_topic=options.tof_topic,
+        camera_topic=options.camera_topic,
+        laser_topic=options.laser_topic,
+        fixed_frame=options.fixed_frame,
+        up=options.up,
+        start_ns=start_ns,
+        end_ns=end_ns,
+    )
+
+
+def _build_measurements(frame, settings, sensors: frozenset[str]):
+    from voodoo_cli.sensors import build_measurements
+
+    return build_measurements(frame, settings, sensors)
+
+
+def _make_tracker(body, settings, up_fixed, clock: Callable[[], float]):
+    from voodoo_cli.tracking import Tracker
+
+    return Tracker(body, settings, up_fixed=up_fixed, clock=clock)
+
+
+# --- writing ---
+
+
+class _LogOutputs:
+    """The three writers of one log, entered together; renamed together (poses last) on a clean exit."""
+
+    def __init__(self, paths: OutputPaths, header: dict[str, Any]) -> None:
+        self.paths = paths
+        self.header = header
+        self._stack = contextlib.ExitStack()
+        self.frames = 0
+        self.tracked = 0
+        self.icp_steps = 0
+
+    def __enter__(self) -> _LogOutputs:
+        from voodoo_cli.outputs.poses import PoseSequenceWriter
+        from voodoo_cli.outputs.timing import STEPS_COLUMNS, TIMING_COLUMNS, CsvTableWriter
+
+        # Entered poses first, so that ExitStack closes (renames) it last.
+        self._poses = self._stack.enter_context(PoseSequenceWriter(self.paths.poses, self.header))
+        self._timing = self._stack.enter_context(CsvTableWriter(self.paths.timing, TIMING_COLUMNS))
+        self._steps = self._stack.enter_context(CsvTableWriter(self.paths.steps, STEPS_COLUMNS))
+        return self
+
+    def write(self, index: int, result, measurements, s_measurements: float) -> None:
+        from voodoo_cli.outputs.poses import frame_record
+        from voodoo_cli.outputs.timing import step_rows, timing_row
+
+        counts = dict(getattr(measurements, "counts", {}) or {})
+        self._poses.write(
+            frame_record(
+                t_ns=result.stamp_ns,
+                frame=index,
+                status=result.status,
+                icp_steps=result.icp_steps,
+                residual_m=result.residual_m,
+                inlier_ratio=result.inlier_ratio,
+                measurements=counts,
+                limb2fixed=result.limb2fixed,
+                shapes=result.shapes,
+                joints_xyz=result.joints_xyz,
+            )
+        )
+        self._timing.write(
+            timing_row(
+                frame=index,
+                result=result,
+                counts=counts,
+                n_camera_features=int(getattr(measurements, "n_rays", 0)),
+                s_measurements=s_measurements,
+            )
+        )
+        self._steps.write_many(step_rows(frame=index, result=result))
+        self.frames += 1
+        self.tracked += int(result.status != "lost")
+        self.icp_steps += int(result.icp_steps)
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        return bool(self._stack.__exit__(exc_type, exc, tb))
+
+
+def _header(
+    run: ResolvedRun, log: Path, reader, fixed_frame: str, sensors_used: dict[str, str | None], sha: str
+) -> dict[str, Any]:
+    from voodoo_cli.outputs.poses import make_header
+
+    body = run.body
+    joint_names = list(getattr(body, "joint_names", []) or [])
+    header = make_header(
+        source_log=str(log),
+        frame_id=fixed_frame,
+        body_model=run.body_json,
+        tracker_settings=run.tracker_json,
+        joint_names=joint_names,
+        sensors=sensors_used,
+        calibration=None,
+    )
+    o = run.options
+    # Extra keys beyond docs/contracts.md (the header schema allows them): the sensor settings used and
+    # what a rerun compares (docs/track.md "Reruns").
+    header["sensor_settings"] = run.sensor_json
+    header["run"] = {
+        "settings_sha256": sha,
+        "sensors_fused": sorted(o.sensors or ALL_SENSORS),
+        "window_s": [o.start_s, o.end_s],
+        "up": o.up,
+        "init": None if run.init is None else {"path": run.init.path, "frame": run.init.frame},
+        "calibrate": o.calibrate,
+    }
+    return header
+
+
+def _sensors_used(reader, fused: frozenset[str]) -> dict[str, str | None]:
+    """Role -> topic of the channel used, for the header; None for a sensor not fused or absent."""
+    inventory = getattr(reader, "inventory", None)
+    sources = {s.role: s.topic for s in getattr(inventory, "sensors", ())}
+    return {role: (sources.get(role) if used else None) for role, used in header_roles(fused).items()}
+
+
+def _window_ns(reader_start_ns: int | None, options: TrackOptions) -> tuple[int | None, int | None]:
+    if reader_start_ns is None:
+        return None, None
+    start = None if options.start_s is None else reader_start_ns + round(options.start_s * 1e9)
+    end = None if options.end_s is None else reader_start_ns + round(options.end_s * 1e9)
+    return start, end
+
+
+def _log_start_ns(log: Path) -> int | None:
+    """The log time of the log's first message, the origin of --start/--end; None when unreadable
+    (the reader then says what is wrong with the file)."""
+    from mcap.reader import make_reader
+
+    try:
+        with open(log, "rb") as stream:
+            summary = make_reader(stream).get_summary()
+            if summary is not None and summary.statistics is not None and summary.statistics.message_count:
+                return int(summary.statistics.message_start_time)
+            stream.seek(0)  # no summary (an unfinished recording): the first message in the file
+            for _schema, _channel, message in make_reader(stream).iter_messages(log_time_order=False):
+                return int(message.log_time)
+    except Exception:  # any mcap decoding error: open_log reports the file's problem properly
+        return None
+    return None
+
+
+def _frames_safely(reader, stopped: list[InputError]) -> Iterator[Any]:
+    """The reader's frames; an InputError mid-log (a truncated file) ends the iteration, kept in `stopped`."""
+    iterator = iter(reader.frames())
+    while True:
+        try:
+            frame = next(iterator)
+        except StopIteration:
+            return
+        except InputError as error:
+            stopped.append(error)
+            return
+        yield frame
+
+
+def check_options(options: TrackOptions) -> None:
+    from voodoo_cli.errors import ConfigError
+
+    if options.start_s is not None and options.start_s < 0:
+        raise ConfigError(f"--start {options.start_s}: must be >= 0 s (seconds from the log's start)")
+    if options.start_s is not None and options.end_s is not None and options.end_s <= options.start_s:
+        raise ConfigError(f"--end {options.end_s} must be after --start {options.start_s}")
+    if options.up is not None:
+        from voodoo_cli.ingest import parse_up
+
+        parse_up(options.up)  # ConfigError for a bad value, before any log is opened
+
+
+def _track_resolved(
+    log: Path, out_dir: Path, run: ResolvedRun, progress: ProgressSink | None, clock: Callable[[], float]
+) -> LogReport:
+    options = run.options
+    paths = output_paths(log, out_dir)
+    if not log.is_file():
+        raise InputError("no such file" if not log.exists() else "is not a file", path=log)
+    sha = run.settings_sha256(log_identity(log))
+    if not options.force and outputs_complete(paths, sha):
+        return LogReport(
+            log=str(log), status="skipped", poses_path=str(paths.poses), outputs=tuple(str(p) for p in paths.all())
+        )
+
+    started = clock()
+    start_ns = end_ns = None
+    if options.start_s is not None or options.end_s is not None:
+        start_ns, end_ns = _window_ns(_log_start_ns(log), options)
+    reader = _open_log(log, options, start_ns, end_ns)
+    warnings = list(run.warnings)
+    fused = frozenset(options.sensors or ALL_SENSORS)
+    sensors_used = _sensors_used(reader, fused)
+    asked = header_roles(options.sensors) if options.sensors else {}
+    for role in sorted(r for r, used in asked.items() if used):  # only a sensor asked for by name is missed aloud
+        if sensors_used.get(role) is None:
+            warnings.append(f"{log}: --sensors asks for {role} but the log has no {role} channel; tracking without it")
+
+    total = 0
+    with contextlib.suppress(Exception):
+        total = int(reader.expected_frames())
+    if progress is not None and hasattr(progress, "log_started"):
+        progress.log_started(str(log), total)
+
+    stopped: list[InputError] = []
+    outputs: _LogOutputs | None = None
+    with contextlib.ExitStack() as stack:
+        if hasattr(reader, "close"):
+            stack.callback(reader.close)
+        tracker = None
+        for frame in _frames_safely(reader, stopped):
+            if outputs is None:
+                fixed = frame.fixed_frame
+                if run.init is not None and run.init.frame_id != fixed:
+                    warnings.append(
+                        f"{log}: --init pose is in frame {run.init.frame_id!r}, the log's fixed frame is {fixed!r}"
+                    )
+                header = _header(run, log, reader, fixed, sensors_used, sha)
+                outputs = stack.enter_context(_LogOutputs(paths, header))
+                tracker = _make_tracker(run.body, run.tracker_settings, frame.up_fixed, clock)
+            t0 = clock()
+            measurements = _build_measurements(frame, run.sensor_settings, fused)
+            s_measurements = clock() - t0
+            init = None
+            if run.init is not None and outputs.frames == 0:
+                init = run.init.limb2fixed
+            result = tracker.track(frame.stamp_ns, measurements, init=init)
+            outputs.write(frame.index, result, measurements, s_measurements)
+            if progress is not None and hasattr(progress, "frame_done"):
+                progress.frame_done(str(log))
+    seconds = clock() - started
+
+    problems = [p for p in getattr(reader, "problems", ())]
+    if outputs is None:  # nothing to write: the log fails as a whole
+        if stopped:
+            raise stopped[0]
+        errors = [p for p in problems if getattr(p, "severity", "warning") == "error"]
+        if errors:
+            raise LogFormatError(str(errors[0].message), path=log)
+        raise InputError("no depth frames to track" + _window_text(options), path=log)
+    truncated = bool(stopped) or any(getattr(p, "severity", "warning") == "error" for p in problems)
+    warnings.extend(str(p) for p in problems)
+    warnings.extend(f"{error} (the outputs hold the frames read before it)" for error in stopped)
+    return LogReport(
+        log=str(log),
+        status="truncated" if truncated else "tracked",
+        exit_code=EXIT_BAD_INPUT if truncated else EXIT_OK,
+        frames=outputs.frames,
+        tracked_frames=outputs.tracked,
+        mean_icp_steps=outputs.icp_steps / outputs.frames if outputs.frames else 0.0,
+        seconds=seconds,
+        poses_path=str(paths.poses),
+        outputs=tuple(str(p) for p in paths.all()),
+        warnings=tuple(dict.fromkeys(warnings)),
+    )
+
+
+def _window_text(options: TrackOptions) -> str:
+    if options.start_s is None and options.end_s is None:
+        return ""
+    return f" between --start {options.start_s} s and --end {options.end_s} s"
+
+
+def failed_report(log: Path, error: BaseException) -> LogReport:
+    """A failed log as a report: a VoodooError keeps its exit code; anything else is a bug (exit 1)."""
+    if isinstance(error, VoodooError):
+        message = str(error)
+        if str(log) not in message:
+            message = f"{log}: {message}"
+        return LogReport(log=str(log), status="failed", exit_code=error.exit_code, error=message)
+    text = "".join(traceback.format_exception(type(error), error, error.__traceback__))
+    return LogReport(
+        log=str(log),
+        status="failed",
+        exit_code=EXIT_INTERNAL,
+        error=f"{log}: internal error {type(error).__name__}: {error}",
+        traceback=text,
+    )
+
+
+def track_resolved(
+    log: Path,
+    out_dir: Path,
+    run: ResolvedRun,
+    progress: ProgressSink | None = None,
+    *,
+    clock: Callable[[], float] = time.perf_counter,
+) -> LogReport:
+    """`track_log` with the settings already resolved (what batch workers call); never raises for a bad
+    log. KeyboardInterrupt / SystemExit pass through (partial outputs are removed on the way)."""
+    log = Path(log)
+    try:
+        report = _track_resolved(log, Path(out_dir), run, progress, clock)
+    except Exception as error:
+        report = failed_report(log, error)
+    if progress is not None and hasattr(progress, "log_finished"):
+        progress.log_finished(report)
+    return report
+
+
+def track_log(
+    log: str | os.PathLike[str],
+    out_dir: str | os.PathLike[str],
+    options: TrackOptions | None = None,
+    progress: ProgressSink | None = None,
+) -> LogReport:
+    """Track one log into `out_dir`; see the module docstring for the files and the rerun rule.
+
+    Bad settings (`ConfigError`) and a bad `--init` file (`InputError`) raise; a bad log does not, it
+    gives a report with status "failed".
+    """
+    options = options or TrackOptions()
+    check_options(options)
+    run = resolve(options)
+    return track_resolved(Path(log), Path(out_dir), run, progress)
+

@@ -1,0 +1,293 @@
+"""Sensor settings: weights, depth filter, skin segmentation and keypoint use (paper section 6).
+
+One source of defaults: `voodoo_cli/data/sensor-settings.json`, checked by
+`schemas/sensor-config.schema.json`. A user file (JSON, or TOML) may give any subset; it is merged
+over the defaults, then `overrides` (nested dicts, or dotted keys such as ``"weights.laser"``) over
+that, and the result is validated as a whole.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from dataclasses import dataclass
+from functools import cache
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from voodoo_cli.errors import ConfigError
+from voodoo_cli.validation import validate
+
+__all__ = [
+    "DepthGate",
+    "DepthSettings",
+    "FlyingPixelSettings",
+    "KeypointSettings",
+    "RangeWeighting",
+    "SensorSettings",
+    "SensorWeights",
+    "SkinSettings",
+    "default_settings_document",
+    "load_sensor_settings",
+]
+
+SCHEMA_NAME = "sensor-config"
+
+
+@dataclass(frozen=True)
+class SensorWeights:
+    """Weight of one measurement of each kind (paper section 7: point 1.0, face 30, hand 20)."""
+
+    tof: float
+    stereo: float
+    laser: float
+    face: float
+    hand: float
+    keypoint: float
+
+
+@dataclass(frozen=True)
+class FlyingPixelSettings:
+    """Depth-jump filter on organized depth sources (see `depth.flying_pixel_mask`)."""
+
+    enabled: bool
+    min_angle_deg: float
+    min_support: int
+
+
+@dataclass(frozen=True)
+class RangeWeighting:
+    """Optional per-point weight factor clip((reference_range_m / range) ** exponent, min, max)."""
+
+    enabled: bool
+    reference_range_m: float
+    exponent: float
+    min_factor: float
+    max_factor: float
+
+
+@dataclass(frozen=True)
+class DepthSettings:
+    kind: str  # "auto", "tof" or "stereo"
+    flying_pixels: FlyingPixelSettings
+    range_weighting: RangeWeighting
+
+
+@dataclass(frozen=True)
+class DepthGate:
+    """Skin pixels need a plausible depth when a registered depth image exists (see skin.skin_mask)."""
+
+    enabled: bool
+    max_range_m: float
+    max_jump_m: float
+    drop_unknown: bool
+    project_unregistered: bool
+
+
+@dataclass(frozen=True)
+class SkinSettings:
+    """Skin-colour segmentation (see `skin.detect_skin_blobs`). Kernel sizes in working-image pixels,
+    `min_area_px` in full-resolution pixels; `ycrcb_*` are [Y, Cr, Cb], inclusive."""
+
+    enabled: bool
+    max_width_px: int
+    ycrcb_min: tuple[int, int, int]
+    ycrcb_max: tuple[int, int, int]
+    open_kernel_px: int
+    close_kernel_px: int
+    min_area_px: float
+    max_area_fraction: float
+    max_blobs: int
+    depth_gate: DepthGate
+
+
+@dataclass(frozen=True)
+class KeypointSettings:
+    enabled: bool
+    min_confidence: float
+    weight_by_confidence: bool
+    face_labels: tuple[str, ...]
+    hand_labels: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class SensorSettings:
+    """Everything `build_measurements` needs besides the frame; `to_json()` gives the full document."""
+
+    weights: SensorWeights
+    depth: DepthSettings
+    skin: SkinSettings
+    keypoints: KeypointSettings
+
+    def to_json(self) -> dict[str, Any]:
+        """The complete settings document (validates against sensor-config.schema.json)."""
+        w, d, s, k = self.weights, self.depth, self.skin, self.keypoints
+        fp, rw = d.flying_pixels, d.range_weighting
+        return {
+            "format": "voodoo-sensor-settings",
+            "version": 1,
+            "weights": {
+                "tof": w.tof, "stereo": w.stereo, "laser": w.laser,
+                "face": w.face, "hand": w.hand, "keypoint": w.keypoint,
+            },
+            "depth": {
+                "kind": d.kind,
+                "flying_pixels": {
+                    "enabled": fp.enabled, "min_angle_deg": fp.min_angle_deg, "min_support": fp.min_support,
+                },
+                "range_weighting": {
+                    "enabled": rw.enabled, "reference_range_m": rw.reference_range_m, "exponent": rw.exponent,
+                    "min_factor": rw.min_factor, "max_factor": rw.max_factor,
+                },
+            },
+            "skin": {
+                "enabled": s.enabled, "max_width_px": s.max_width_px,
+                "ycrcb_min": list(s.ycrcb_min), "ycrcb_max": list(s.ycrcb_max),
+                "open_kernel_px": s.open_kernel_px, "close_kernel_px": s.close_kernel_px,
+                "min_area_px": s.min_area_px, "max_area_fraction": s.max_area_fraction, "max_blobs": s.max_blobs,
+                "depth_gate": {
+                    "enabled": s.depth_gate.enabled, "max_range_m": s.depth_gate.max_range_m,
+                    "max_jump_m": s.depth_gate.max_jump_m, "drop_unknown": s.depth_gate.drop_unknown,
+                    "project_unregistered": s.depth_gate.project_unregistered,
+                },
+            },
+            "keypoints": {
+                "enabled": k.enabled, "min_confidence": k.min_confidence,
+                "weight_by_confidence": k.weight_by_confidence,
+                "face_labels": list(k.face_labels), "hand_labels": list(k.hand_labels),
+            },
+        }
+
+
+@cache
+def _default_text() -> str:
+    return resources.files("voodoo_cli.data").joinpath("sensor-settings.json").read_text("utf-8")
+
+
+def default_settings_document() -> dict[str, Any]:
+    """A fresh copy of the shipped defaults (`voodoo_cli/data/sensor-settings.json`)."""
+    return json.loads(_default_text())
+
+
+def _read_user_file(path: Path) -> dict[str, Any]:
+    try:
+        text = path.read_text("utf-8")
+    except FileNotFoundError:
+        raise ConfigError("sensor settings file does not exist", path=path) from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise ConfigError(f"cannot read sensor settings file: {error}", path=path) from None
+    is_toml = path.suffix.lower() == ".toml"
+    try:
+        if is_toml:
+            try:
+                import tomllib  # Python 3.11+
+            except ImportError:  # pragma: no cover - Python 3.10
+                raise ConfigError("TOML settings need Python 3.11 or later; use JSON", path=path) from None
+            doc = tomllib.loads(text)
+        else:
+            doc = json.loads(text)
+    except ValueError as error:  # json.JSONDecodeError and tomllib.TOMLDecodeError are ValueErrors
+        raise ConfigError(f"is not valid {'TOML' if is_toml else 'JSON'}: {error}", path=path) from None
+    if not isinstance(doc, dict):
+        raise ConfigError(f"sensor settings must be an object, got {type(doc).__name__}", path=path)
+    return doc
+
+
+def _expand_dotted(overrides: dict[str, Any]) -> dict[str, Any]:
+    """{"weights.laser": 3} -> {"weights": {"laser": 3}}; nested dicts pass through."""
+    out: dict[str, Any] = {}
+    for key, value in overrides.items():
+        parts = str(key).split(".")
+        node = out
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"sensor settings override {key!r} conflicts with another override")
+        node[parts[-1]] = _expand_dotted(value) if isinstance(value, dict) else value
+    return out
+
+
+def _merge(base: dict[str, Any], update: dict[str, Any]) -> dict[str, Any]:
+    """Deep merge: dicts merge key by key, everything else (lists too) replaces."""
+    out = copy.deepcopy(base)
+    for key, value in update.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def _check_consistency(doc: dict[str, Any], where: str) -> None:
+    skin = doc["skin"]
+    lo, hi = skin["ycrcb_min"], skin["ycrcb_max"]
+    for name, a, b in zip(("Y", "Cr", "Cb"), lo, hi):
+        if a > b:
+            raise ConfigError(f"at /skin: ycrcb_min {name} = {a} is above ycrcb_max {name} = {b}", path=where)
+    rw = doc["depth"]["range_weighting"]
+    if rw["min_factor"] > rw["max_factor"]:
+        raise ConfigError(
+            f"at /depth/range_weighting: min_factor {rw['min_factor']} is above max_factor {rw['max_factor']}",
+            path=where,
+        )
+
+
+def _from_document(doc: dict[str, Any]) -> SensorSettings:
+    d, s, k = doc["depth"], doc["skin"], doc["keypoints"]
+    return SensorSettings(
+        weights=SensorWeights(**{key: float(v) for key, v in doc["weights"].items()}),
+        depth=DepthSettings(
+            kind=d["kind"],
+            flying_pixels=FlyingPixelSettings(
+                enabled=bool(d["flying_pixels"]["enabled"]),
+                min_angle_deg=float(d["flying_pixels"]["min_angle_deg"]),
+                min_support=int(d["flying_pixels"]["min_support"]),
+            ),
+            range_weighting=RangeWeighting(**{
+                key: (bool(v) if key == "enabled" else float(v)) for key, v in d["range_weighting"].items()
+            }),
+        ),
+        skin=SkinSettings(
+            enabled=bool(s["enabled"]),
+            max_width_px=int(s["max_width_px"]),
+            ycrcb_min=tuple(int(v) for v in s["ycrcb_min"]),
+            ycrcb_max=tuple(int(v) for v in s["ycrcb_max"]),
+            open_kernel_px=int(s["open_kernel_px"]),
+            close_kernel_px=int(s["close_kernel_px"]),
+            min_area_px=float(s["min_area_px"]),
+            max_area_fraction=float(s["max_area_fraction"]),
+            max_blobs=int(s["max_blobs"]),
+            depth_gate=DepthGate(
+                enabled=bool(s["depth_gate"]["enabled"]),
+                max_range_m=float(s["depth_gate"]["max_range_m"]),
+                max_jump_m=float(s["depth_gate"]["max_jump_m"]),
+                drop_unknown=bool(s["depth_gate"]["drop_unknown"]),
+                project_unregistered=bool(s["depth_gate"]["project_unregistered"]),
+            ),
+        ),
+        keypoints=KeypointSettings(
+            enabled=bool(k["enabled"]),
+            min_confidence=float(k["min_confidence"]),
+            weight_by_confidence=bool(k["weight_by_confidence"]),
+            face_labels=tuple(k["face_labels"]),
+            hand_labels=tuple(k["hand_labels"]),
+        ),
+    )
+
+
+def load_sensor_settings(path: str | Path | None = None, overrides: dict[str, Any] | None = None) -> SensorSettings:
+    """The shipped defaults, with the file at `path` (JSON or .toml, any subset) and then `overrides`
+    merged over them. Raises ConfigError naming the file (or "sensor settings overrides") and the
+    first schema violation."""
+    doc = default_settings_document()
+    where = "sensor settings (shipped defaults)"
+    if path is not None:
+        doc = _merge(doc, _read_user_file(Path(path)))
+        where = str(path)
+    if overrides:
+        doc = _merge(doc, _expand_dotted(overrides))
+        where = f"{where} with overrides" if path is not None else "sensor settings overrides"
+    validate(doc, SCHEMA_NAME, error=ConfigError, path=where)
+    _check_consistency(doc, where)
+    return _from_document(doc)

@@ -1,0 +1,151 @@
+"""Skin-colour segmentation of the colour image into candidate blobs (paper section 3.1).
+
+"A standard skin-colour based algorithm": a fixed box in YCrCb (Chai & Ngan's chrominance ranges
+Cr 133..173, Cb 77..127; a Y floor drops dark pixels whose chroma is noise), an elliptic opening
+(speckle) and closing (holes: eyes, mouth), then connected components with area limits. Every
+candidate region is handed on — the paper leaves the choice of face and hands to the tracker,
+which knows where the model's head and hands are. Images wider than `max_width_px` are segmented
+downscaled (INTER_AREA averages, which also smooths sensor noise); blobs are reported in
+full-resolution pixel coordinates.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from voodoo_cli.sensors.settings import DepthGate, SensorSettings, SkinSettings
+
+__all__ = ["SkinBlob", "detect_skin_blobs", "skin_mask"]
+
+
+@dataclass(frozen=True)
+class SkinBlob:
+    """One skin-coloured candidate region, in full-resolution pixels of the input image.
+
+    `centroid_uv` (u, v) column/row of the region's centre of mass (pixel centres at integers);
+    `area_px` the region's area (estimated from the working image when it was downscaled);
+    `bbox_xywh` (x, y, width, height) enclosing box; `mean_rgb` the region's mean colour (0..255).
+    """
+
+    centroid_uv: tuple[float, float]
+    area_px: float
+    bbox_xywh: tuple[int, int, int, int]
+    mean_rgb: tuple[float, float, float]
+
+
+def _skin_settings(settings: SensorSettings | SkinSettings) -> SkinSettings:
+    return settings.skin if isinstance(settings, SensorSettings) else settings
+
+
+def _kernel(size_px: int) -> np.ndarray | None:
+    import cv2
+
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size_px, size_px)) if size_px > 1 else None
+
+
+def _depth_gate(mask: np.ndarray, depth_m: np.ndarray, gate: DepthGate) -> None:
+    """Clear (in place) skin pixels that are too far, at a depth jump, or (drop_unknown) without depth.
+
+    `depth_m` (h, w) float, already at the mask's size; NaN or <= 0 = unknown. Clearing the pixels
+    at a jump cuts a face off a skin-coloured wall behind it before the connected components.
+    """
+    known = np.isfinite(depth_m) & (depth_m > 0)
+    bad = known & (depth_m > gate.max_range_m)
+    padded = np.pad(np.where(known, depth_m, np.nan), 1, constant_values=np.nan)
+    h, w = depth_m.shape
+    with np.errstate(invalid="ignore"):
+        for dv, du in ((0, 1), (1, 0), (0, -1), (-1, 0)):  # 4 shifted slices over the whole image
+            bad |= np.abs(padded[1 + dv : 1 + dv + h, 1 + du : 1 + du + w] - depth_m) > gate.max_jump_m
+    if gate.drop_unknown:
+        bad |= ~known
+    mask[bad] = 0
+
+
+def skin_mask(
+    image_rgb: np.ndarray, settings: SensorSettings | SkinSettings, depth_m: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """Segment skin. Returns (mask (h, w) uint8 0/255, working image (h, w, 3) uint8 RGB, scale).
+
+    The working image is the input downscaled so that its width is at most `max_width_px`;
+    `scale` = full-resolution pixels per working pixel (1.0 when not downscaled). `depth_m`
+    (H, W) metres registered to the image (NaN = unknown) enables the depth gate when set.
+    """
+    import cv2
+
+    skin = _skin_settings(settings)
+    height, width = image_rgb.shape[:2]
+    scale = 1.0
+    work = image_rgb
+    if width > skin.max_width_px:
+        scale = width / skin.max_width_px
+        size = (skin.max_width_px, max(1, round(height / scale)))
+        work = cv2.resize(image_rgb, size, interpolation=cv2.INTER_AREA)
+    ycrcb = cv2.cvtColor(np.ascontiguousarray(work), cv2.COLOR_RGB2YCrCb)
+    mask = cv2.inRange(ycrcb, np.array(skin.ycrcb_min, np.uint8), np.array(skin.ycrcb_max, np.uint8))
+    opening = _kernel(skin.open_kernel_px)
+    if opening is not None:
+        mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, opening)
+    closing = _kernel(skin.close_kernel_px)
+    if closing is not None:
+        mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, closing)
+    # The depth gate comes after the morphology, so that closing cannot bridge its cuts again.
+    if depth_m is not None and skin.depth_gate.enabled:
+        if depth_m.shape != (height, width):
+            raise ValueError(f"depth_m must be registered to the image: shape {depth_m.shape} != {(height, width)}")
+        small = depth_m if scale == 1.0 else cv2.resize(
+            np.asarray(depth_m, np.float32), (work.shape[1], work.shape[0]), interpolation=cv2.INTER_NEAREST
+        )
+        _depth_gate(mask, small, skin.depth_gate)
+    return mask, work, scale
+
+
+def detect_skin_blobs(
+    image_rgb: np.ndarray, settings: SensorSettings | SkinSettings, depth_m: np.ndarray | None = None
+) -> list[SkinBlob]:
+    """All skin-coloured candidate regions of `image_rgb` (H, W, 3) uint8 RGB, largest first.
+
+    Regions smaller than `min_area_px` (full-resolution pixels) or larger than `max_area_fraction`
+    of the image are dropped; at most `max_blobs` are kept. A grey (mono) image has no chroma and
+    gives no blobs. `depth_m` (H, W) metres registered to the image (optional): see `skin_mask`.
+    """
+    import cv2
+
+    skin = _skin_settings(settings)
+    if image_rgb.ndim != 3 or image_rgb.shape[2] != 3 or image_rgb.dtype != np.uint8:
+        raise ValueError(f"image_rgb must be (H, W, 3) uint8, got {image_rgb.shape} {image_rgb.dtype}")
+    if skin.max_blobs == 0:
+        return []
+    mask, work, scale = skin_mask(image_rgb, skin, depth_m)
+    n_labels, labels, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    if n_labels <= 1:
+        return []
+    area_full = stats[1:, cv2.CC_STAT_AREA].astype(np.float64) * scale * scale
+    image_area = float(image_rgb.shape[0] * image_rgb.shape[1])
+    ok = (area_full >= skin.min_area_px) & (area_full <= skin.max_area_fraction * image_area)
+    chosen = np.flatnonzero(ok)
+    chosen = chosen[np.argsort(-area_full[chosen], kind="stable")][: skin.max_blobs]
+    if chosen.size == 0:
+        return []
+    # Mean colour of each kept blob inside its own box (a few small regions, not the whole image).
+    mean_rgb = np.zeros((n_labels, 3))
+    for i in chosen:
+        x, y, w, h = stats[i + 1, :4]
+        roi_labels = labels[y : y + h, x : x + w]
+        mean_rgb[i + 1] = cv2.mean(work[y : y + h, x : x + w], mask=(roi_labels == i + 1).view(np.uint8))[:3]
+    # Working pixel i covers full-resolution [i*scale, (i+1)*scale): its centre is (i + 0.5)*scale - 0.5.
+    centre_full = (centroids[1:] + 0.5) * scale - 0.5
+    x0 = np.floor(stats[1:, cv2.CC_STAT_LEFT] * scale).astype(int)
+    y0 = np.floor(stats[1:, cv2.CC_STAT_TOP] * scale).astype(int)
+    x1 = np.ceil((stats[1:, cv2.CC_STAT_LEFT] + stats[1:, cv2.CC_STAT_WIDTH]) * scale).astype(int)
+    y1 = np.ceil((stats[1:, cv2.CC_STAT_TOP] + stats[1:, cv2.CC_STAT_HEIGHT]) * scale).astype(int)
+    return [
+        SkinBlob(
+            centroid_uv=(float(centre_full[i, 0]), float(centre_full[i, 1])),
+            area_px=float(area_full[i]),
+            bbox_xywh=(int(x0[i]), int(y0[i]), int(x1[i] - x0[i]), int(y1[i] - y0[i])),
+            mean_rgb=tuple(float(c) for c in mean_rgb[i + 1]),
+        )
+        for i in chosen
+    ]

@@ -1,0 +1,138 @@
+"""Closest point on the surface of a degenerate cylinder (paper 3.2 / 5.2 "Closest point computation").
+
+The hot loop of the tracker: it runs for every sampled point in every ICP step, so it works on flat
+arrays (one row per point, with that row's limb parameters gathered) and has no loop over points.
+
+Surface = side + both caps. The side is ruled: for a direction (cos t, sin t) its generator runs from
+(a0 cos t, b0 sin t, 0) to (a1 cos t, b1 sin t, L). We alternate (i) the closest point of the
+cross-section ellipse at the current height (evolute iteration: project the point onto the osculating
+circle at the current estimate and map back to the ellipse; no trigonometry) and (ii) the closest
+point on that generator. Every candidate is a true surface point, so a distance is never
+under-estimated; tests bound the over-estimate against brute force (outside: < 0.5 mm).
+Caps: the point's foot on a cap plane counts when it lies inside that cap's ellipse.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["closest_point_on_limbs", "ellipse_closest_direction"]
+
+_TINY = 1e-12
+
+
+def ellipse_closest_direction(
+    px: np.ndarray, py: np.ndarray, a: np.ndarray, b: np.ndarray, tx: np.ndarray, ty: np.ndarray, iterations: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Refine (tx, ty) = (cos t, sin t) so that (a tx, b ty) is the closest ellipse point to (px, py).
+
+    All arrays (N,), first quadrant (px, py >= 0, tx, ty >= 0); returns the refined unit (tx, ty).
+    """
+    c = a * a - b * b
+    for _ in range(iterations):
+        ex = c * (tx * tx * tx) / a  # centre of curvature (on the evolute) at the current estimate
+        ey = -c * (ty * ty * ty) / b
+        rx = a * tx - ex
+        ry = b * ty - ey
+        qx = px - ex
+        qy = py - ey
+        k = np.sqrt((rx * rx + ry * ry) / np.maximum(qx * qx + qy * qy, _TINY))  # radius / distance
+        tx = np.minimum(np.maximum((qx * k + ex) / a, 1e-15), 1.0)  # > 0: (tx, ty) never vanishes
+        ty = np.minimum(np.maximum((qy * k + ey) / b, 0.0), 1.0)
+        n = np.sqrt(tx * tx + ty * ty)
+        tx = tx / n
+        ty = ty / n
+    return tx, ty
+
+
+def _side(px, py, qz, a0, b0, da, db, length, tx, ty, ellipse_iterations):
+    """Closest side point (first quadrant) from the start direction (tx, ty): (sx, sy, sz, distance)."""
+    s = np.minimum(np.maximum(qz / length, 0.0), 1.0)
+    a = a0 + da * s
+    b = b0 + db * s
+    dz2 = length * length
+    for iterations in ellipse_iterations:
+        tx, ty = ellipse_closest_direction(px, py, a, b, tx, ty, iterations)
+        bx = a0 * tx  # the generator through direction (tx, ty): bottom point and direction
+        by = b0 * ty
+        dx = da * tx
+        dy = db * ty
+        u = ((px - bx) * dx + (py - by) * dy + qz * length) / (dx * dx + dy * dy + dz2)
+        u = np.minimum(np.maximum(u, 0.0), 1.0)
+        a = a0 + da * u
+        b = b0 + db * u
+    sx = bx + u * dx
+    sy = by + u * dy
+    sz = u * length
+    ex = px - sx
+    ey = py - sy
+    ez = qz - sz
+    return sx, sy, sz, np.sqrt(ex * ex + ey * ey + ez * ez)
+
+
+def _projection_start(px, py, a, b, along_y):
+    """Start direction from the projection onto the ellipse parallel to y (`along_y`) or to x."""
+    ux = px / a
+    uy = py / b
+    tx = np.where(along_y, ux, np.sqrt(np.maximum(1.0 - uy * uy, 0.0)))
+    ty = np.where(along_y, np.sqrt(np.maximum(1.0 - ux * ux, 0.0)), uy)
+    n = np.sqrt(tx * tx + ty * ty)
+    return tx / n, ty / n
+
+
+def closest_point_on_limbs(
+    q_xyz: np.ndarray, params: np.ndarray, *, ellipse_iterations: tuple[int, ...] = (2, 1)
+) -> tuple[np.ndarray, np.ndarray]:
+    """Closest surface points of degenerate cylinders (structure of arrays: coordinates in rows).
+
+    `q_xyz` (3, N): each point in its own limb's frame; `params` (5, N): that limb's
+    [a0, b0, a1, b1, length] (gathered per point). Returns the closest points (3, N) in the same limb
+    frames and the distances (N,) in metres. `ellipse_iterations`: evolute iterations in each of the
+    height/direction alternations.
+    """
+    qx, qy, qz = q_xyz
+    a0, b0, a1, b1, length = params
+    da = a1 - a0
+    db = b1 - b0
+    px = np.abs(qx)
+    py = np.abs(qy)
+
+    s = np.minimum(np.maximum(qz / length, 0.0), 1.0)
+    a = a0 + da * s
+    b = b0 + db * s
+    ux = px / a
+    uy = py / b
+    n = np.sqrt(ux * ux + uy * uy)
+    # Outside the cross-section: start radially in the ellipse's scaled coordinates. Inside (where a
+    # radial start can sit on the stationary point of the wrong axis): from both projections onto the
+    # ellipse, parallel to x and to y, keeping the better (inside points are few while tracking).
+    inside = n < 1.0
+    tx = ux / np.maximum(n, _TINY)
+    ty = np.where(n < _TINY, 1.0, uy / np.maximum(n, _TINY))
+    sx, sy, sz, d_side = _side(px, py, qz, a0, b0, da, db, length, tx, ty, ellipse_iterations)
+    rows = np.flatnonzero(inside)
+    if rows.size:
+        sub = (px[rows], py[rows], qz[rows], a0[rows], b0[rows], da[rows], db[rows], length[rows])
+        best = None
+        for along_y in (False, True):
+            txi, tyi = _projection_start(sub[0], sub[1], a[rows], b[rows], along_y)
+            cand = _side(*sub, txi, tyi, ellipse_iterations)
+            best = cand if best is None else tuple(np.where(cand[3] < best[3], c, o) for c, o in zip(cand, best))
+        better = best[3] < d_side[rows]
+        keep = rows[better]
+        sx[keep], sy[keep], sz[keep], d_side[keep] = (v[better] for v in best)
+
+    # caps: the foot of the point on each cap plane, when it lies inside the cap ellipse
+    in_bottom = (px / a0) ** 2 + (py / b0) ** 2 <= 1.0
+    in_top = (px / a1) ** 2 + (py / b1) ** 2 <= 1.0
+    d_bottom = np.where(in_bottom, np.abs(qz), np.inf)
+    d_top = np.where(in_top, np.abs(qz - length), np.inf)
+
+    use_bottom = (d_bottom < d_side) & (d_bottom <= d_top)
+    use_top = (d_top < d_side) & ~use_bottom
+    on_cap = use_bottom | use_top
+    out = np.empty_like(q_xyz)
+    out[0] = np.where(on_cap, qx, np.copysign(sx, qx))
+    out[1] = np.where(on_cap, qy, np.copysign(sy, qy))
+    out[2] = np.where(use_bottom, 0.0, np.where(use_top, length, sz))
+    return out, np.minimum(d_side, np.minimum(d_bottom, d_top))

@@ -1,0 +1,229 @@
+"""The ICP loop of one frame (paper 5.2 steps "Closest Point" .. "Least squares", repeated; DESIGN.md 4-8).
+
+All limbs at once: correspondences are flat columns with a limb index per row, coordinates in rows
+(3, N). Per step: points into their limb frames (gathered rotations), closest surface points, drop
+pairs beyond the maximum distance, rays and labelled points, elastic bands scaled to the measured weight
+per limb, one batched weighted Kabsch fit, and every limb moves by its own increment (in its own frame:
+limb2fixed <- limb2fixed @ delta). Only Python loop: over the ICP steps.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from voodoo_cli.model.body import BodyModel
+from voodoo_cli.tracking.bands import BandTable, band_rows, band_table
+from voodoo_cli.tracking.boxes import PointGroups, resolve_overlap
+from voodoo_cli.tracking.closest_point import closest_point_on_limbs
+from voodoo_cli.tracking.features import FeatureTable, associate_rays, feature_table, ray_targets
+from voodoo_cli.tracking.rigid_fit import fit_rigid, moments, residual_sq
+from voodoo_cli.tracking.settings import TrackerSettings
+from voodoo_cli.tracking.types import STEP_STAGES, StepTiming
+
+__all__ = ["BodyTables", "FrameInputs", "IcpResult", "body_tables", "run_icp"]
+
+
+@dataclass(frozen=True)
+class BodyTables:
+    """Arrays derived once from a body model for the hot loop."""
+
+    names: tuple[str, ...]
+    params: np.ndarray  # (L, 5) [a0, b0, a1, b1, length]
+    adjacency: np.ndarray  # (L, L) bool
+    bands: BandTable
+    features: FeatureTable
+    hold_limb: np.ndarray  # (H,) limb of each hold row
+    hold_points: np.ndarray  # (3, H) points in their limb frame: model = data, tiny weight
+
+    @property
+    def n_limbs(self) -> int:
+        return len(self.names)
+
+
+def body_tables(body: BodyModel, settings: TrackerSettings) -> BodyTables:
+    params = body.params()
+    L = len(params)
+    # hold rows: the limb's origin and the ends of its three axes, so that a limb with too little data
+    # (one band, collinear points) still has a well-defined, minimal-motion fit
+    pts = np.zeros((L, 4, 3))
+    pts[:, 1, 0] = params[:, 0]
+    pts[:, 2, 1] = params[:, 1]
+    pts[:, 3, 2] = params[:, 4]
+    return BodyTables(
+        names=body.limb_names,
+        params=params,
+        adjacency=body.adjacency(),
+        bands=band_table(body),
+        features=feature_table(body, settings.features.face_weight, settings.features.hand_weight),
+        hold_limb=np.repeat(np.arange(L), 4),
+        hold_points=np.ascontiguousarray(pts.reshape(-1, 3).T),
+    )
+
+
+@dataclass(frozen=True)
+class FrameInputs:
+    """What one frame's ICP matches, after the box filters and downsampling.
+
+    Surface rows (points matched to the closest point of their limb's surface): `points` (3, K) fixed
+    frame, `limb` (K,), `weight` (K,), `gated` (K,) bool — False for pre-assigned points, which neither
+    the maximum distance nor the overlap policy drops. A point inside several limb boxes has one row per
+    candidate limb; the overlap policy picks among them again in every step, by the exact surface
+    distance at the current poses (so an assignment made from a poor start is corrected in the loop). Rays: `ray_origins` / `ray_dirs` (M, 3), `ray_features`,
+    `ray_weights` (M,) (NaN = use the feature's default). Point-to-point rows (labelled points naming a
+    feature or H-Anim joint): `p2p_points` (3, J) fixed frame, `p2p_feature` (J,) index into the
+    feature table, `p2p_weight` (J,).
+    """
+
+    points: np.ndarray
+    limb: np.ndarray
+    weight: np.ndarray
+    gated: np.ndarray
+    point_id: np.ndarray  # (K,) rows of one point (in several limb boxes) share an id
+    ray_origins: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    ray_dirs: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    ray_features: tuple[str, ...] = ()
+    ray_weights: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    p2p_points: np.ndarray = field(default_factory=lambda: np.zeros((3, 0)))
+    p2p_feature: np.ndarray = field(default_factory=lambda: np.zeros(0, np.intp))
+    p2p_weight: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+@dataclass(frozen=True)
+class IcpResult:
+    limb2fixed: np.ndarray  # (L, 4, 4)
+    steps: tuple[StepTiming, ...]
+    seconds: dict[str, float]  # STEP_STAGES summed over the steps
+    residual_m: float  # weighted RMS of the measured correspondences after the last fit
+    inlier_ratio: float  # gated rows within the maximum distance, last step
+    n_correspondences: int  # measured correspondences in the last step
+    n_rays: int  # rays used in the last step
+
+
+def _to_limb(R: np.ndarray, t: np.ndarray, limb: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """p (3, N) fixed frame -> each column in the frame of its limb (R (L,3,3), t (L,3)): q = R^T (p - t).
+
+    Rotations are gathered as nine rows (9, N) so that every operation runs on contiguous memory.
+    """
+    Rg = R.reshape(-1, 9)[limb].T  # row 3*j + i holds R[j, i] of each column's limb
+    tg = t[limb].T
+    d0 = p[0] - tg[0]
+    d1 = p[1] - tg[1]
+    d2 = p[2] - tg[2]
+    return np.stack([Rg[0] * d0 + Rg[3] * d1 + Rg[6] * d2, Rg[1] * d0 + Rg[4] * d1 + Rg[7] * d2,
+                     Rg[2] * d0 + Rg[5] * d1 + Rg[8] * d2])  # fmt: skip
+
+
+def run_icp(
+    limb2fixed: np.ndarray,
+    frame: FrameInputs,
+    tables: BodyTables,
+    settings: TrackerSettings,
+    max_steps: int,
+    clock: Callable[[], float],
+) -> IcpResult:
+    """Iterate closest points + bands + fit from the start poses `limb2fixed` (L, 4, 4)."""
+    T = limb2fixed.copy()
+    L = tables.n_limbs
+    params_rows = np.ascontiguousarray(tables.params[frame.limb].T)  # (5, K) gathered once per frame
+    max_d = settings.closest_point.max_distance_m
+    k_art = settings.joints.artificial_per_measured
+    groups = PointGroups(frame.point_id)
+    gated_group = frame.gated[groups.order][groups.starts] if frame.gated.size else np.zeros(0, bool)
+    n_gated = int(gated_group.sum())
+    policy = settings.limb_boxes.overlap_policy
+    margin = settings.limb_boxes.share_margin_m
+    feat = tables.features
+    hold_w = np.full(tables.hold_limb.size, settings.joints.hold_weight)
+    seconds = dict.fromkeys(STEP_STAGES, 0.0)
+    steps: list[StepTiming] = []
+    residual = np.nan
+    inlier_ratio = np.nan
+    inliers = 0
+    n_meas = 0
+    n_rays = 0
+    for step in range(max_steps):
+        t0 = clock()
+        R = T[:, :3, :3]
+        t = T[:, :3, 3]
+        q = _to_limb(R, t, frame.limb, frame.points)
+        c, d = closest_point_on_limbs(q, params_rows)
+        keep = ((d <= max_d) & resolve_overlap(d, frame.limb, groups, policy, tables.adjacency, margin)) | ~frame.gated
+        x_m, p_m, w_m, l_m = c[:, keep], q[:, keep], frame.weight[keep], frame.limb[keep]
+        if n_gated:
+            nearest_d = np.minimum.reduceat(d[groups.order], groups.starts)
+            inliers = int(np.count_nonzero((nearest_d <= max_d) & gated_group))
+        t1 = clock()
+
+        # rays and point-to-point rows: model = the reference point, data = its measured position
+        ref_fixed = (np.einsum("fij,jf->if", R[feat.limb], feat.point_limb) + t[feat.limb].T).T  # (F, 3)
+        ray_i, ray_f, ray_w = associate_rays(
+            feat, ref_fixed, frame.ray_origins, frame.ray_dirs, frame.ray_features, frame.ray_weights,
+            settings.features.gate_m,
+        )  # fmt: skip
+        goal = np.concatenate([ray_targets(ref_fixed[ray_f], frame.ray_origins[ray_i], frame.ray_dirs[ray_i]).T,
+                               frame.p2p_points], axis=1)  # fmt: skip
+        f_all = np.concatenate([ray_f, frame.p2p_feature])
+        l_f = feat.limb[f_all]
+        x_f = feat.point_limb[:, f_all]
+        p_f = _to_limb(R, t, l_f, goal)
+        w_f = np.concatenate([ray_w, frame.p2p_weight])
+        x_meas = np.concatenate([x_m, x_f], axis=1)
+        p_meas = np.concatenate([p_m, p_f], axis=1)
+        w_meas = np.concatenate([w_m, w_f])
+        l_meas = np.concatenate([l_m, l_f])
+        t2 = clock()
+
+        measured_per_limb = np.bincount(l_meas, weights=w_meas, minlength=L)
+        x_b, p_b, w_b = band_rows(
+            tables.bands, T, measured_per_limb, k_art, settings.joints.min_limb_weight, settings.joints.band_target
+        )
+        x_a = np.concatenate([x_b, tables.hold_points], axis=1)
+        p_a = np.concatenate([p_b, tables.hold_points], axis=1)
+        w_a = np.concatenate([w_b, hold_w])
+        l_a = np.concatenate([tables.bands.limb, tables.hold_limb])
+        t3 = clock()
+
+        m_meas = moments(x_meas, p_meas, w_meas, l_meas, L)
+        m_all = m_meas + moments(x_a, p_a, w_a, l_a, L)
+        dR, dt = fit_rigid(m_all)
+        delta = np.zeros((L, 4, 4))
+        delta[:, :3, :3] = dR
+        delta[:, :3, 3] = dt
+        delta[:, 3, 3] = 1.0
+        T = T @ delta
+        W = m_meas[:, 0].sum()
+        before = np.sqrt(residual_sq(m_meas, np.broadcast_to(np.eye(3), (L, 3, 3)), np.zeros((L, 3))).sum() / W) if W > 0 else np.nan
+        residual = np.sqrt(residual_sq(m_meas, dR, dt).sum() / W) if W > 0 else np.nan
+        t4 = clock()
+
+        stage = {"closest_point": t1 - t0, "rays": t2 - t1, "joints": t3 - t2, "fit": t4 - t3}
+        for k, v in stage.items():
+            seconds[k] += v
+        n_meas = int(w_meas.size)
+        n_rays = int(ray_i.size)
+        inlier_ratio = inliers / n_gated if n_gated else np.nan
+        steps.append(
+            StepTiming(
+                step=step,
+                n_measurements=int(groups.starts.size + frame.ray_origins.shape[0] + frame.p2p_weight.size),
+                n_measured_correspondences=n_meas,
+                n_artificial_correspondences=int(w_b.size),
+                error_m=float(residual),
+                seconds=stage,
+            )
+        )
+        # paper 3.2 step 6: stop when this step no longer lowers the error by epsilon
+        if not np.isfinite(before) or before - residual < settings.icp.epsilon_m:
+            break
+    return IcpResult(
+        limb2fixed=T,
+        steps=tuple(steps),
+        seconds=seconds,
+        residual_m=float(residual),
+        inlier_ratio=float(inlier_ratio),
+        n_correspondences=n_meas,
+        n_rays=n_rays,
+    )

@@ -1,0 +1,65 @@
+"""Starting pose of a frame from the previous frames: constant velocity (DESIGN.md: a person walking
+sideways moves 5-10 cm a frame at 15 Hz, so the start must anticipate it or the limbs leave their boxes).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+__all__ = ["PREDICTORS", "predict"]
+
+
+def _scaled_motion(T_prev: np.ndarray, T_last: np.ndarray, s: float) -> np.ndarray:
+    """(..., 4, 4) motion D_s with D_s @ T_last = the pose one step of `s` periods after T_last.
+
+    The rotation is the last frame-to-frame rotation with its angle scaled by s; the translation keeps
+    the limb origin moving at its last velocity.
+    """
+    D = T_last[..., :3, :3] @ np.swapaxes(T_prev[..., :3, :3], -1, -2)
+    rotvec = Rotation.from_matrix(D.reshape(-1, 3, 3)).as_rotvec() * s
+    R_s = Rotation.from_rotvec(rotvec).as_matrix().reshape(D.shape)
+    p_last = T_last[..., :3, 3]
+    p_goal = p_last + s * (p_last - T_prev[..., :3, 3])
+    out = np.zeros(T_last.shape)
+    out[..., :3, :3] = R_s
+    out[..., :3, 3] = p_goal - np.einsum("...ij,...j->...i", R_s, p_last)
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def _none(prev: np.ndarray, last: np.ndarray, s: float, root: int) -> np.ndarray:
+    return last.copy()
+
+
+def _root(prev: np.ndarray, last: np.ndarray, s: float, root: int) -> np.ndarray:
+    # the whole body moves with its root: robust (one limb's jitter is not extrapolated)
+    D = _scaled_motion(prev[root], last[root], s)
+    return D[None] @ last
+
+
+def _limbs(prev: np.ndarray, last: np.ndarray, s: float, root: int) -> np.ndarray:
+    return _scaled_motion(prev, last, s) @ last
+
+
+PREDICTORS = {"none": _none, "root": _root, "limbs": _limbs}
+
+
+def predict(
+    history: list[tuple[int, np.ndarray]], stamp_ns: int, mode: str, gain: float, max_gap_frames: float, root: int
+) -> np.ndarray | None:
+    """Predicted (L, 4, 4) poses at `stamp_ns` from the last two (stamp_ns, poses) of `history`.
+
+    None without history; the last pose when only one frame is known or the gap is too long.
+    """
+    if not history:
+        return None
+    t_last, last = history[-1]
+    if len(history) < 2:
+        return last.copy()
+    t_prev, prev = history[-2]
+    period = t_last - t_prev
+    if period <= 0 or stamp_ns - t_last > max_gap_frames * period:
+        return last.copy()
+    s = gain * (stamp_ns - t_last) / period
+    return PREDICTORS[mode](prev, last, s, root)

@@ -1,0 +1,186 @@
+"""Tracker settings: every parameter of the loop, one source of defaults (`data/tracker-settings.json`).
+
+A user file (or `overrides`) may give any subset; it is merged over the shipped defaults and the whole is
+checked against `schemas/tracker-config.schema.json`. Groups mirror the loop's stages (paper 5.2).
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from dataclasses import asdict, dataclass, fields
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from voodoo_cli.errors import ConfigError
+from voodoo_cli.validation import validate
+
+__all__ = ["TrackerSettings", "load_settings", "settings_from_json"]
+
+FORMAT = "voodoo-tracker-settings"
+
+
+@dataclass(frozen=True)
+class BodyBox:
+    enlargement_m: float
+
+
+@dataclass(frozen=True)
+class LimbBoxes:
+    enlargement_m: float
+    overlap_policy: str  # "shared" | "exclusive" | "adjacent"
+    share_margin_m: float
+    candidate_margin_m: float
+
+
+@dataclass(frozen=True)
+class Downsampling:
+    factor: float
+    min_points_per_limb: int
+    max_points_per_limb: int
+
+
+@dataclass(frozen=True)
+class ClosestPoint:
+    max_distance_m: float
+
+
+@dataclass(frozen=True)
+class Features:
+    face_weight: float
+    hand_weight: float
+    gate_m: float
+
+
+@dataclass(frozen=True)
+class Joints:
+    ratio: float
+    ratio_reading: str  # "artificial_per_measured" | "measured_per_artificial"
+    band_target: str  # "partner" | "midpoint"
+    min_limb_weight: float
+    hold_weight: float
+
+    @property
+    def artificial_per_measured(self) -> float:
+        """Artificial weight per unit of measured weight on a limb, for a joint of weight 1."""
+        return self.ratio if self.ratio_reading == "artificial_per_measured" else 1.0 / self.ratio
+
+
+@dataclass(frozen=True)
+class Icp:
+    max_steps: int
+    epsilon_m: float
+    init_steps: int
+
+
+@dataclass(frozen=True)
+class Prediction:
+    mode: str  # "none" | "root" | "limbs"
+    gain: float
+    max_gap_frames: float
+
+
+@dataclass(frozen=True)
+class Loss:
+    min_points: int
+    min_inlier_ratio: float
+    max_residual_m: float
+    frames: int
+
+
+@dataclass(frozen=True)
+class Init:
+    voxel_m: float
+    floor_margin_m: float
+    max_range_m: float
+    min_cluster_points: int
+    scale_to_height: bool
+    min_scale: float
+    max_scale: float
+    yaw: str  # "toward_sensor" | "principal_axis"
+
+
+@dataclass(frozen=True)
+class TrackerSettings:
+    """All tracker parameters, grouped by loop stage (see the schema's descriptions)."""
+
+    body_box: BodyBox
+    limb_boxes: LimbBoxes
+    downsampling: Downsampling
+    closest_point: ClosestPoint
+    features: Features
+    joints: Joints
+    icp: Icp
+    prediction: Prediction
+    loss: Loss
+    init: Init
+
+    def to_json(self) -> dict[str, Any]:
+        """The settings file format (as written into every pose-sequence header)."""
+        return {"format": FORMAT, "version": 1, **asdict(self)}
+
+    def replace(self, overrides: dict[str, Any]) -> TrackerSettings:
+        """A copy with `overrides` (nested or dotted keys, e.g. {"icp.max_steps": 10}) applied and checked."""
+        return settings_from_json(_merge(self.to_json(), overrides), "<overrides>")
+
+
+def _shipped() -> dict[str, Any]:
+    text = resources.files("voodoo_cli.data").joinpath("tracker-settings.json").read_text("utf-8")
+    return json.loads(text)
+
+
+def _merge(base: dict[str, Any], update: dict[str, Any]) -> dict[str, Any]:
+    """Deep merge; a key "a.b" means update["a"]["b"]."""
+    out = copy.deepcopy(base)
+    for key, value in update.items():
+        head, _, rest = key.partition(".")
+        if rest:
+            value, key = {rest: value}, head
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def settings_from_json(doc: dict[str, Any], where: str = "<tracker settings>") -> TrackerSettings:
+    """Check a complete settings document and build `TrackerSettings`; `ConfigError` naming `where`."""
+    validate(doc, "tracker-config", error=ConfigError, path=where)
+    ds = doc["downsampling"]
+    if ds["min_points_per_limb"] > ds["max_points_per_limb"]:
+        raise ConfigError(
+            f"downsampling.min_points_per_limb ({ds['min_points_per_limb']}) exceeds "
+            f"max_points_per_limb ({ds['max_points_per_limb']})",
+            path=where,
+        )
+    if doc["init"]["min_scale"] > doc["init"]["max_scale"]:
+        raise ConfigError("init.min_scale exceeds init.max_scale", path=where)
+    groups = {}
+    for f in fields(TrackerSettings):
+        cls = f.type if isinstance(f.type, type) else globals()[f.type]
+        groups[f.name] = cls(**doc[f.name])
+    return TrackerSettings(**groups)
+
+
+def load_settings(path: str | Path | None = None, overrides: dict[str, Any] | None = None) -> TrackerSettings:
+    """Shipped defaults, merged with the file at `path` (any subset of keys), then with `overrides`."""
+    doc = _shipped()
+    where = "tracker-settings.json (shipped)"
+    if path is not None:
+        where = str(path)
+        try:
+            user = json.loads(Path(path).read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise ConfigError("tracker settings file not found", path=path) from None
+        except OSError as exc:
+            raise ConfigError(f"cannot read tracker settings: {exc.strerror or exc}", path=path) from exc
+        except json.JSONDecodeError as exc:
+            raise ConfigError(f"is not JSON (line {exc.lineno}: {exc.msg}); expected tracker settings", path=path) from None
+        if not isinstance(user, dict):
+            raise ConfigError("is not a JSON object; expected tracker settings", path=path)
+        doc = _merge(doc, user)
+    if overrides:
+        where = f"{where} with overrides {sorted(overrides)}"
+        doc = _merge(doc, overrides)
+    return settings_from_json(doc, where)
