@@ -14,6 +14,7 @@ calling process first, so a bad configuration fails the whole batch at once (exi
 from __future__ import annotations
 
 import os
+import signal
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,7 +31,7 @@ from voodoo_cli.pipeline import (
 )
 from voodoo_cli.pipeline_config import TrackOptions, resolve
 
-__all__ = ["BatchReport", "track_logs"]
+__all__ = ["BatchReport", "exit_on_sigterm", "track_logs"]
 
 
 @dataclass(frozen=True)
@@ -64,9 +65,13 @@ def _track_in_worker(log: str, out_dir: str, options: TrackOptions) -> LogReport
     """One log in a pool or Dask worker: resolve the options there, never raise for a bad log."""
     try:
         run = resolve(options)
+        return track_resolved(Path(log), Path(out_dir), run)
+    except SystemExit as stop:
+        # SIGTERM from an interrupted parent (see `_process_pool`): the partial files were removed on the
+        # way here; leave now, since concurrent.futures would hand this worker the next queued log.
+        os._exit(stop.code if isinstance(stop.code, int) else 1)
     except Exception as error:
         return failed_report(Path(log), error)
-    return track_resolved(Path(log), Path(out_dir), run)
 
 
 class _Executor:
@@ -78,13 +83,36 @@ class _Executor:
         self.close = close
 
 
+def exit_on_sigterm() -> None:
+    """Turn SIGTERM into `SystemExit(143)`, so that a terminated run (a batch scheduler, the pool
+    shutting down its workers) unwinds like Ctrl-C and removes its partial files."""
+
+    def _exit(signum, frame):
+        raise SystemExit(128 + signum)
+
+    signal.signal(signal.SIGTERM, _exit)
+
+
+def _pool_worker_init() -> None:
+    # Ctrl-C reaches the whole process group; only the parent acts on it (it terminates the
+    # workers), so that a worker's clean-up of its partial files is never cut short by a second signal.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    exit_on_sigterm()
+
+
 def _process_pool(jobs: int) -> _Executor:
     import concurrent.futures as cf
 
-    pool = cf.ProcessPoolExecutor(max_workers=jobs)
+    pool = cf.ProcessPoolExecutor(max_workers=jobs, initializer=_pool_worker_init)
 
     def close(cancel: bool = False) -> None:
-        pool.shutdown(wait=not cancel, cancel_futures=cancel)
+        if cancel:
+            # Interrupted: stop the workers now rather than let them finish the logs already queued
+            # to them. concurrent.futures has no public call for it before Python 3.14.
+            for process in list((getattr(pool, "_processes", None) or {}).values()):
+                if process.is_alive():
+                    process.terminate()
+        pool.shutdown(wait=True, cancel_futures=cancel)
 
     return _Executor(pool.submit, cf.as_completed, close)
 
@@ -133,7 +161,7 @@ def track_logs(
     scheduler `options.scheduler`. Raise `ConfigError` (bad settings) / `InputError` (bad --init)
     before any log is touched; a bad log only makes its own report fail."""
     options = options or TrackOptions()
-    paths = [Path(p) for p in logs]
+    paths = list(dict.fromkeys(Path(p) for p in logs))  # a log given twice is tracked once
     out = Path(out_dir)
     check_options(options)
     _check_names(paths, out)

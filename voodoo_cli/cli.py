@@ -185,7 +185,7 @@ def track(logs, out_dir, body, config, overrides, sensors, init, start_s, end_s,
       voodoo track logs/*.mcap -o out/ --jobs 2 --sensors tof,laser
       voodoo track big.mcap -o out/ --start 10 --end 20 --set tracker.icp.max_steps=3
     """
-    from voodoo_cli.batch import track_logs
+    from voodoo_cli.batch import exit_on_sigterm, track_logs
     from voodoo_cli.pipeline_config import TrackOptions, parse_overrides, parse_sensors
     from voodoo_cli.pipeline_progress import ConsoleProgress, terminal_is_interactive
 
@@ -195,6 +195,7 @@ def track(logs, out_dir, body, config, overrides, sensors, init, start_s, end_s,
         fixed_frame=fixed_frame, up=up, calibrate=calibrate, force=force, jobs=jobs, scheduler=scheduler,
     )
     progress = ConsoleProgress(show_bar=terminal_is_interactive(), quiet=quiet)
+    exit_on_sigterm()  # a terminated run removes its partial files like Ctrl-C does
     try:
         report = track_logs(list(logs), out_dir, options, progress=progress)
     finally:

@@ -18,7 +18,6 @@ Many logs: `voodoo_cli/batch.py`.
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import time
 import traceback
@@ -29,20 +28,28 @@ from typing import Any, Protocol
 
 from voodoo_cli.errors import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_OK, InputError, LogFormatError, VoodooError
 from voodoo_cli.pipeline_config import ALL_SENSORS, ResolvedRun, TrackOptions, header_roles, resolve
+from voodoo_cli.pipeline_outputs import (
+    LogOutputs,
+    OutputPaths,
+    log_identity,
+    output_paths,
+    outputs_complete,
+    run_header,
+)
 
 __all__ = [
     "LogReport",
     "OutputPaths",
     "ProgressSink",
     "TrackOptions",
+    "check_options",
+    "failed_report",
     "output_paths",
     "outputs_complete",
     "track_log",
+    "track_resolved",
 ]
 
-POSES_SUFFIX = ".poses.jsonl"
-TIMING_SUFFIX = ".timing.csv"
-STEPS_SUFFIX = ".steps.csv"
 
 class ProgressSink(Protocol):
     """What `track_log` / `track_logs` tell a progress display. Every method is optional."""
@@ -50,18 +57,6 @@ class ProgressSink(Protocol):
     def log_started(self, log: str, total_frames: int) -> None: ...
     def frame_done(self, log: str) -> None: ...
     def log_finished(self, report: LogReport) -> None: ...
-
-
-@dataclass(frozen=True)
-class OutputPaths:
-    """The three output files of one log."""
-
-    poses: Path
-    timing: Path
-    steps: Path
-
-    def all(self) -> tuple[Path, Path, Path]:
-        return (self.poses, self.timing, self.steps)
 
 
 @dataclass(frozen=True)
@@ -112,43 +107,6 @@ class LogReport:
         return text + (" (log truncated)" if self.status == "truncated" else "")
 
 
-def output_paths(log: Path, out_dir: Path) -> OutputPaths:
-    """`out_dir/STEM.poses.jsonl` etc., STEM being the log's file name without `.mcap`."""
-    stem = Path(log).name
-    if stem.lower().endswith(".mcap"):
-        stem = stem[: -len(".mcap")]
-    out_dir = Path(out_dir)
-    return OutputPaths(
-        poses=out_dir / f"{stem}{POSES_SUFFIX}",
-        timing=out_dir / f"{stem}{TIMING_SUFFIX}",
-        steps=out_dir / f"{stem}{STEPS_SUFFIX}",
-    )
-
-
-def log_identity(log: Path) -> dict[str, Any]:
-    """What fingerprints the input log itself: its size and modification time (cheap; no hashing)."""
-    st = Path(log).stat()
-    return {"size_bytes": st.st_size, "mtime_ns": st.st_mtime_ns}
-
-
-def _read_header(path: Path) -> dict[str, Any] | None:
-    try:
-        with open(path, encoding="utf-8") as handle:
-            header = json.loads(handle.readline())
-    except (OSError, ValueError):
-        return None
-    return header if isinstance(header, dict) else None
-
-
-def outputs_complete(paths: OutputPaths, settings_sha256: str) -> bool:
-    """True when all three files exist and the poses header carries `settings_sha256`."""
-    if not all(p.is_file() for p in paths.all()):
-        return False
-    header = _read_header(paths.poses)
-    run = (header or {}).get("run") or {}
-    return isinstance(run, dict) and run.get("settings_sha256") == settings_sha256
-
-
 # --- the pieces other parts provide; looked up at call time so tests can put fakes in their place ---
 
 
@@ -177,98 +135,6 @@ def _make_tracker(body, settings, up_fixed, clock: Callable[[], float]):
     from voodoo_cli.tracking import Tracker
 
     return Tracker(body, settings, up_fixed=up_fixed, clock=clock)
-
-
-# --- writing ---
-
-
-class _LogOutputs:
-    """The three writers of one log, entered together; renamed together (poses last) on a clean exit."""
-
-    def __init__(self, paths: OutputPaths, header: dict[str, Any]) -> None:
-        self.paths = paths
-        self.header = header
-        self._stack = contextlib.ExitStack()
-        self.frames = 0
-        self.tracked = 0
-        self.icp_steps = 0
-
-    def __enter__(self) -> _LogOutputs:
-        from voodoo_cli.outputs.poses import PoseSequenceWriter
-        from voodoo_cli.outputs.timing import STEPS_COLUMNS, TIMING_COLUMNS, CsvTableWriter
-
-        # Entered poses first, so that ExitStack closes (renames) it last.
-        self._poses = self._stack.enter_context(PoseSequenceWriter(self.paths.poses, self.header))
-        self._timing = self._stack.enter_context(CsvTableWriter(self.paths.timing, TIMING_COLUMNS))
-        self._steps = self._stack.enter_context(CsvTableWriter(self.paths.steps, STEPS_COLUMNS))
-        return self
-
-    def write(self, index: int, result, measurements, s_measurements: float) -> None:
-        from voodoo_cli.outputs.poses import frame_record
-        from voodoo_cli.outputs.timing import step_rows, timing_row
-
-        counts = dict(getattr(measurements, "counts", {}) or {})
-        self._poses.write(
-            frame_record(
-                t_ns=result.stamp_ns,
-                frame=index,
-                status=result.status,
-                icp_steps=result.icp_steps,
-                residual_m=result.residual_m,
-                inlier_ratio=result.inlier_ratio,
-                measurements=counts,
-                limb2fixed=result.limb2fixed,
-                shapes=result.shapes,
-                joints_xyz=result.joints_xyz,
-            )
-        )
-        self._timing.write(
-            timing_row(
-                frame=index,
-                result=result,
-                counts=counts,
-                n_camera_features=int(getattr(measurements, "n_rays", 0)),
-                s_measurements=s_measurements,
-            )
-        )
-        self._steps.write_many(step_rows(frame=index, result=result))
-        self.frames += 1
-        self.tracked += int(result.status != "lost")
-        self.icp_steps += int(result.icp_steps)
-
-    def __exit__(self, exc_type, exc, tb) -> bool:
-        return bool(self._stack.__exit__(exc_type, exc, tb))
-
-
-def _header(
-    run: ResolvedRun, log: Path, reader, fixed_frame: str, sensors_used: dict[str, str | None], sha: str
-) -> dict[str, Any]:
-    from voodoo_cli.outputs.poses import make_header
-
-    body = run.body
-    joint_names = list(getattr(body, "joint_names", []) or [])
-    header = make_header(
-        source_log=str(log),
-        frame_id=fixed_frame,
-        body_model=run.body_json,
-        tracker_settings=run.tracker_json,
-        joint_names=joint_names,
-        sensors=sensors_used,
-        calibration=None,
-    )
-    o = run.options
-    # Extra keys beyond docs/contracts.md (the header schema allows them): the sensor settings used and
-    # what a rerun compares (docs/track.md "Reruns").
-    header["sensor_settings"] = run.sensor_json
-    header["run"] = {
-        "settings_sha256": sha,
-        "sensors_fused": sorted(o.sensors or ALL_SENSORS),
-        "window_s": [o.start_s, o.end_s],
-        "up": o.up,
-        "init": None if run.init is None else {"path": run.init.path, "frame": run.init.frame},
-        "calibrate": o.calibrate,
-    }
-    return header
 
 
 def _sensors_used(reader, fused: frozenset[str]) -> dict[str, str | None]:
@@ -364,7 +230,7 @@ def _track_resolved(
         progress.log_started(str(log), total)
 
     stopped: list[InputError] = []
-    outputs: _LogOutputs | None = None
+    outputs: LogOutputs | None = None
     with contextlib.ExitStack() as stack:
         if hasattr(reader, "close"):
             stack.callback(reader.close)
@@ -376,8 +242,8 @@ def _track_resolved(
                     warnings.append(
                         f"{log}: --init pose is in frame {run.init.frame_id!r}, the log's fixed frame is {fixed!r}"
                     )
-                header = _header(run, log, reader, fixed, sensors_used, sha)
-                outputs = stack.enter_context(_LogOutputs(paths, header))
+                header = run_header(run, log, fixed, sensors_used, sha)
+                outputs = stack.enter_context(LogOutputs(paths, header))
                 tracker = _make_tracker(run.body, run.tracker_settings, frame.up_fixed, clock)
             t0 = clock()
             measurements = _build_measurements(frame, run.sensor_settings, fused)

@@ -22,7 +22,9 @@ import pytest
 from voodoo_cli.model import load_body_model, shipped_body_path
 from voodoo_cli.model.transforms import invert, make_transform, pose_to_json, rotation_about
 
-HANIM_FILE = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "hanim" / "DiamondManLOA1_joint_centers.json"
+HANIM_FILE = (
+    Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "hanim" / "DiamondManLOA1_joint_centers.json"
+)
 
 # Girths are not in the H-Anim file (it has joint centres only): half-axes [x = forward, y = left] in
 # metres, typical adult proportions chosen to enclose the joint centres (see docs/tracker.md).
@@ -155,11 +157,25 @@ def default_human(s: dict[str, float], forearms_forward: bool = False) -> dict:
         kn = [0, sign * s["hip_y"], s["knee_z"]]
         joints += [
             _joint(f"{side}_shoulder", "torso", f"{side}_upper_arm", [0, 0], make_transform(None, sh), rest),
-            _joint(f"{side}_elbow", f"{side}_upper_arm", f"{side}_lower_arm", [0.04, 0], make_transform(ROT_LATERAL, el), rest),
+            _joint(
+                f"{side}_elbow",
+                f"{side}_upper_arm",
+                f"{side}_lower_arm",
+                [0.04, 0],
+                make_transform(ROT_LATERAL, el),
+                rest,
+            ),
             # paper 4.2: the hip is almost free forward/backward, highly restricted sideways: an ellipse
             # long along the lateral (flexion) axis with a small second axis
             _joint(f"{side}_hip", "torso", f"{side}_upper_leg", [0.08, 0.02], make_transform(ROT_LATERAL, hp), rest),
-            _joint(f"{side}_knee", f"{side}_upper_leg", f"{side}_lower_leg", [0.05, 0], make_transform(ROT_LATERAL, kn), rest),
+            _joint(
+                f"{side}_knee",
+                f"{side}_upper_leg",
+                f"{side}_lower_leg",
+                [0.05, 0],
+                make_transform(ROT_LATERAL, kn),
+                rest,
+            ),
         ]
     wrist_on_arm = s["elbow_z"] - s["wrist_z"]
     hand_on_arm = s["elbow_z"] - (s["wrist_z"] + s["hand_tip_z"]) / 2.0
@@ -198,7 +214,9 @@ def human_with_box(s: dict[str, float]) -> dict:
     """The default human with the forearms forward, holding a box (an added limb) in both hands."""
     doc = default_human(s, forearms_forward=True)
     doc["name"] = "human-with-box"
-    doc["description"] = "default-human with forearms forward holding a 24 x 30 x 24 cm box: an added limb with two grip joints."
+    doc["description"] = (
+        "default-human with forearms forward holding a 24 x 30 x 24 cm box: an added limb with two grip joints."
+    )
     hand_x = doc["features"]["r_hand"]["position_m"][2]
     box_a, box_b, box_len = 0.12, 0.15, 0.24
     box2body = make_transform(None, [hand_x, 0.0, s["elbow_z"] - box_len / 2])
@@ -298,7 +316,10 @@ def test_joint_anchors_coincide_in_rest_pose():
 
 if __name__ == "__main__":
     if "--write" not in sys.argv:
-        sys.exit("usage: test_model_default_human.py --write   (rewrites voodoo_cli/data/{default-human,human-with-box,arm-fig5}.json)")
+        sys.exit(
+            "usage: test_model_default_human.py --write   "
+            "(rewrites voodoo_cli/data/{default-human,human-with-box,arm-fig5}.json)"
+        )
     bodies = all_bodies(json.loads(HANIM_FILE.read_text()))
     for body_name, body_doc in bodies.items():
         out = shipped_body_path(body_name)

@@ -7,6 +7,7 @@ worker sees them too.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -22,9 +23,13 @@ JOINTS = ("humanoid_root", "skullbase")
 FAKE_MAGIC = b"FAKELOG"  # a fake log file: this magic, then the number of frames, e.g. b"FAKELOG 5"
 
 
-def write_fake_log(path: Path, frames: int = 5, *, crash_at: int | None = None, truncate_at: int | None = None) -> Path:
-    """A file the fake reader accepts: FAKELOG <frames> [crash=<i>] [truncate=<i>]."""
+def write_fake_log(
+    path: Path, frames: int = 5, *, crash_at: int | None = None, truncate_at: int | None = None, slow_s: float = 0.0
+) -> Path:
+    """A file the fake reader accepts: FAKELOG <frames> [crash=<i>] [truncate=<i>] [slow=<s per frame>]."""
     text = f"FAKELOG {frames}"
+    if slow_s:
+        text += f" slow={slow_s}"
     if crash_at is not None:
         text += f" crash={crash_at}"
     if truncate_at is not None:
@@ -72,8 +77,10 @@ class CrashInTheMiddle(RuntimeError):
 
 
 class FakeReader:
-    def __init__(self, path: Path, n: int, crash_at: int | None, truncate_at: int | None, fixed_frame: str | None):
+    def __init__(self, path: Path, n: int, crash_at: int | None, truncate_at: int | None, fixed_frame: str | None,
+                 slow_s: float = 0.0):
         self.path = path
+        self.slow_s = slow_s
         self.n = n
         self.crash_at = crash_at
         self.truncate_at = truncate_at
@@ -97,6 +104,8 @@ class FakeReader:
             if self.truncate_at is not None and i == self.truncate_at:
                 self.problems.append(Problem(str(self.path), f"truncated after frame {i - 1}", "error"))
                 return
+            if self.slow_s:
+                time.sleep(self.slow_s)
             points = rng.normal(size=(50 + i, 3))
             depth = DepthObservation("tof", "tof", 10**8 * i, points, np.eye(4))
             yield Frame(index=i, stamp_ns=10**8 * i + 1_000, fixed_frame=self.fixed, depth=depth)
@@ -115,7 +124,7 @@ def fake_open_log(path, *, tof_topic=None, camera_topic=None, laser_topic=None, 
     opts = dict(w.split("=") for w in words[2:])
     crash = int(opts["crash"]) if "crash" in opts else None
     trunc = int(opts["truncate"]) if "truncate" in opts else None
-    return FakeReader(path, n, crash, trunc, fixed_frame)
+    return FakeReader(path, n, crash, trunc, fixed_frame, float(opts.get("slow", 0.0)))
 
 
 def fake_build_measurements(frame, settings, sensors):

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import os
 import pty
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pipeline_fakes
@@ -81,3 +83,19 @@ def test_progress_bar_on_a_terminal_only(tmp_path):
     assert "frames/s" in text and "100%" in text
     quiet = subprocess.run([*args, "--quiet", "--force"], capture_output=True, text=True, timeout=120)
     assert quiet.returncode == 0 and "frames/s" not in quiet.stderr + quiet.stdout
+
+
+def test_ctrl_c_during_a_parallel_batch_leaves_no_partial_or_half_file(tmp_path):
+    logs = [pipeline_fakes.write_fake_log(tmp_path / f"slow{i}.mcap", frames=200, slow_s=0.02) for i in range(3)]
+    out = tmp_path / "out"
+    args = [sys.executable, str(HERE / "run_with_fakes.py"), "track", *map(str, logs), "-o", str(out), "--jobs", "2"]
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.monotonic() + 60
+    while not list(out.glob("*.partial")) and time.monotonic() < deadline:  # wait until logs are mid-way
+        time.sleep(0.05)
+    assert list(out.glob("*.partial")), "the batch never started writing"
+    os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C on a terminal does: the whole process group
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    assert sorted(p.name for p in out.iterdir()) == []  # no .partial, and no log was complete yet

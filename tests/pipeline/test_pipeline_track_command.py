@@ -126,3 +126,19 @@ def test_real_pieces_on_a_dask_local_cluster(logs, tmp_path):
     assert report.exit_code == 6
     assert [r.status for r in report.logs] == ["tracked", "failed"]
     assert 5 <= report.logs[0].frames <= 9  # 0.5 s of a 15 Hz log
+
+
+SAMPLE_LOGS = sorted((Path(__file__).resolve().parents[2] / "sample_logs").glob("*.mcap"))
+
+
+@pytest.mark.skipif(not SAMPLE_LOGS, reason="sample_logs/*.mcap not generated yet (voodoo simulate)")
+def test_every_sample_log_tracks_with_no_other_argument_than_the_output(tmp_path):
+    # The first second of each, to keep the suite fast; the whole logs run in benchmarks/bench_track.py.
+    done = voodoo("track", *SAMPLE_LOGS, "-o", tmp_path, "--end", "1", "--jobs", "2")
+    assert done.returncode == 0, done.stderr
+    for log in SAMPLE_LOGS:
+        poses = read_pose_sequence(tmp_path / f"{log.stem}.poses.jsonl")
+        assert poses.frames
+        assert all(set(f.joints_xyz) == set(poses.joint_names) for f in poses.frames)
+        read_table_records(tmp_path / f"{log.stem}.timing.csv", "timing")
+        read_table_records(tmp_path / f"{log.stem}.steps.csv", "steps")

@@ -23,8 +23,9 @@ from voodoo_cli.sim.skeleton import HANIM_JOINTS, JOINT_INDEX
 
 DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "bvh"
 REAL = {
-    "cmu_131_01_walk.bvh": ("cmu", 120.0, {"l_hip": "LeftHip", "l_talocrural": "LeftAnkle", "l_shoulder": "LeftShoulder",
-                                           "l_radiocarpal": "LeftWrist", "vl5": "lowerback"}),
+    "cmu_131_01_walk.bvh": ("cmu", 120.0, {"l_hip": "LeftHip", "l_talocrural": "LeftAnkle",
+                                           "l_shoulder": "LeftShoulder", "l_radiocarpal": "LeftWrist",
+                                           "vl5": "lowerback"}),
     "cmu_131_03_hop.bvh": ("cmu", 120.0, {"r_knee": "RightKnee", "r_elbow": "RightElbow", "skullbase": "Head"}),
     "pymo_walk_meredith.bvh": ("inch", 1 / 0.008333, {"l_hip": "LeftUpLeg", "l_knee": "LeftLeg",
                                                       "l_talocrural": "LeftFoot", "l_shoulder": "LeftArm",

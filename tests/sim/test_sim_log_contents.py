@@ -128,7 +128,8 @@ def test_chunks_are_compressed(compression):
         summary = make_reader(f).get_summary()
     assert summary.chunk_indexes
     assert {c.compression for c in summary.chunk_indexes} == {compression}
-    assert sum(c.compressed_size for c in summary.chunk_indexes) < sum(c.uncompressed_size for c in summary.chunk_indexes)
+    compressed = sum(c.compressed_size for c in summary.chunk_indexes)
+    assert compressed < sum(c.uncompressed_size for c in summary.chunk_indexes)
 
 
 @pytest.mark.parametrize("encoding", ["ros2", "foxglove"])

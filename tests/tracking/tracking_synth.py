@@ -22,7 +22,9 @@ def facing_camera(distance_m: float = 2.5, lateral_m: float = 0.0, yaw_rad: floa
     return make_transform(R, [distance_m, lateral_m, 0.0])
 
 
-def pose_body(body: BodyModel, body2fixed: np.ndarray, rotvecs: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+def pose_body(
+    body: BodyModel, body2fixed: np.ndarray, rotvecs: dict[str, np.ndarray] | None = None
+) -> dict[str, np.ndarray]:
     """limb2fixed for joint rotations `rotvecs` (joint name -> (3,) rotation vector in its anchor frame)."""
     rotvecs = rotvecs or {}
     rest = body.rest_limb2body()
@@ -110,7 +112,9 @@ def measurements(points_xyz: np.ndarray, **extra) -> Measurements:
     )
 
 
-def perturb(limb2fixed: dict[str, np.ndarray], rng: np.random.Generator, trans_m: float, rot_rad: float) -> dict[str, np.ndarray]:
+def perturb(
+    limb2fixed: dict[str, np.ndarray], rng: np.random.Generator, trans_m: float, rot_rad: float
+) -> dict[str, np.ndarray]:
     """The same pose moved rigidly by a random translation and rotation about the root's origin."""
     root = next(iter(limb2fixed.values()))
     centre = root[:3, 3]

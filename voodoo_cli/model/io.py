@@ -123,7 +123,9 @@ def load_body_model(path: str | Path | None = None) -> BodyModel:
     try:
         doc = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise ConfigError(f"is not JSON (line {exc.lineno}: {exc.msg}); expected a voodoo body model", path=path) from None
+        raise ConfigError(
+            f"is not JSON (line {exc.lineno}: {exc.msg}); expected a voodoo body model", path=path
+        ) from None
     if not isinstance(doc, dict):
         raise ConfigError("is not a JSON object; expected a voodoo body model", path=path)
     return body_from_json(doc, str(path))

@@ -8,8 +8,8 @@ displaced by the scripted events.
 
 Built-in motions are the paper's two sequences and a walk:
 - `bow`: a deep bow, the trunk pitching about the hips to 70 degrees and back (5 s per bow);
-- `wave`: the right arm raised above the shoulder and waved at 1.8 Hz (hand up to about 2 m/s);
-- `walk`: walking to and fro across the robot's view at 0.7 m/s (about 5 cm per frame at 15 Hz),
+- `wave`: the right arm raised above the shoulder and waved at 1.6 Hz (the hand at up to about 3 m/s);
+- `walk`: walking to and fro across the robot's view at 0.8 m/s (about 5 cm per frame at 15 Hz),
   turning on the spot at each end.
 """
 
@@ -24,6 +24,7 @@ from voodoo_cli.sim.options import SimEvent
 from voodoo_cli.sim.skeleton import HANIM_JOINTS, JOINT_INDEX, rest_skeleton
 
 __all__ = [
+    "LEAVE_RAMP_S",
     "BowMotion",
     "Motion",
     "PlacedMotion",
@@ -35,6 +36,7 @@ __all__ = [
 ]
 
 J = JOINT_INDEX
+LEAVE_RAMP_S = 0.6  # a `leave` event's quick sidestep out of view (and back) takes this long
 
 
 def _smoothstep(x: np.ndarray) -> np.ndarray:
@@ -120,7 +122,7 @@ class WaveMotion(Motion):
 
     height_m: float = 1.75
     duration_s: float = 10.0
-    wave_hz: float = 1.8
+    wave_hz: float = 1.6
     name: str = "wave"
 
     def _blend(self, t_s: np.ndarray) -> np.ndarray:
@@ -141,8 +143,8 @@ class WaveMotion(Motion):
         wave = np.sin(2 * np.pi * self.wave_hz * t_s)
         # Abduction alpha of the upper arm from hanging, and the forearm's further angle beta, in the
         # frontal plane (toward the person's right = -y); both oscillate while waving.
-        alpha = np.radians(4.0) + b * (np.radians(116.0) + np.radians(12.0) * wave)
-        beta = b * (np.radians(25.0) + np.radians(30.0) * wave)
+        alpha = np.radians(4.0) + b * (np.radians(118.0) + np.radians(10.0) * wave)
+        beta = b * (np.radians(25.0) + np.radians(25.0) * wave)
         lean = 0.08 + 0.22 * b  # the waving arm is held a little in front of the body
 
         def direction(angle: np.ndarray) -> np.ndarray:
@@ -163,7 +165,7 @@ class WalkMotion(Motion):
     speed_mps: float = 0.8
     half_length_m: float = 1.0
     duration_s: float = 10.0
-    turn_s: float = 1.4
+    turn_s: float = 1.2
     name: str = "walk"
     default_yaw_deg: float = 90.0
 
@@ -305,7 +307,7 @@ class PlacedMotion:
                 out += (t_s >= event.start_s)[:, None] * np.asarray(event.offset_xy_m)
             else:
                 # leave: a quick sidestep out before start_s, out of view in [start_s, end_s], back after
-                ramp = 0.6
+                ramp = LEAVE_RAMP_S
                 out_frac = _smoothstep((t_s - (event.start_s - ramp)) / ramp)
                 back = _smoothstep((t_s - event.end_s) / ramp)
                 out[:, 1] += self.leave_offset_m * (out_frac - back)

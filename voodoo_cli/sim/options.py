@@ -128,28 +128,31 @@ class SimOptions:
 
     def check(self) -> None:
         """Raise ConfigError naming the option when a value is outside what the simulator models."""
-        checks = [
-            (self.bvh_path is not None or self.motion in BUILTIN_MOTIONS, f"--motion {self.motion!r}: expected one of {', '.join(BUILTIN_MOTIONS)}"),
-            (self.encoding in ENCODINGS, f"--encoding {self.encoding!r}: expected one of {', '.join(ENCODINGS)}"),
-            (self.depth_format in DEPTH_FORMATS, f"--depth-format {self.depth_format!r}: expected image or cloud"),
-            (self.color_format in COLOR_FORMATS, f"--color-format {self.color_format!r}: expected jpeg, png or raw"),
-            (self.compression in COMPRESSIONS, f"--compression {self.compression!r}: expected zstd or lz4"),
-            (tuple(self.tof_resolution) in TOF_RESOLUTIONS, f"--tof-resolution {self.tof_resolution}: expected 176x144 or 160x124"),
-            (self.duration_s is None or 0.0 < self.duration_s <= 3600.0, f"--duration {self.duration_s}: expected 0 < S <= 3600"),
-            (1.0 <= self.tof_rate_hz <= 60.0, f"--tof-rate {self.tof_rate_hz}: expected 1..60 Hz"),
-            (1.0 <= self.camera_rate_hz <= 60.0, f"--camera-rate {self.camera_rate_hz}: expected 1..60 Hz"),
-            (1.0 <= self.laser_rate_hz <= 100.0, f"--laser-rate {self.laser_rate_hz}: expected 1..100 Hz"),
-            (1 <= self.jpeg_quality <= 100, f"--jpeg-quality {self.jpeg_quality}: expected 1..100"),
-            (self.height_m is None or 1.0 <= self.height_m <= 2.3, f"--height {self.height_m}: expected 1.0..2.3 m"),
-            (0.5 <= self.girth_scale <= 2.0, f"--girth {self.girth_scale}: expected 0.5..2.0"),
-            (1.0 <= self.distance_m <= 6.0, f"--distance {self.distance_m}: expected 1.0..6.0 m (room and ToF range)"),
-            (0.0 <= self.noise_scale <= 10.0, f"--noise {self.noise_scale}: expected 0..10"),
-            (self.bvh_scale is None or self.bvh_scale > 0.0, f"--bvh-scale {self.bvh_scale}: expected > 0"),
-            (self.bvh_fps is None or self.bvh_fps > 0.0, f"--bvh-fps {self.bvh_fps}: expected > 0"),
+        res = "x".join(str(v) for v in self.tof_resolution)
+        checks = [  # (ok, option and value, what is expected)
+            (self.bvh_path is not None or self.motion in BUILTIN_MOTIONS, f"--motion {self.motion!r}",
+             f"one of {', '.join(BUILTIN_MOTIONS)}"),
+            (self.encoding in ENCODINGS, f"--encoding {self.encoding!r}", "ros2 or foxglove"),
+            (self.depth_format in DEPTH_FORMATS, f"--depth-format {self.depth_format!r}", "image or cloud"),
+            (self.color_format in COLOR_FORMATS, f"--color-format {self.color_format!r}", "jpeg, png or raw"),
+            (self.compression in COMPRESSIONS, f"--compression {self.compression!r}", "zstd or lz4"),
+            (tuple(self.tof_resolution) in TOF_RESOLUTIONS, f"--tof-resolution {res}", "176x144 or 160x124"),
+            (self.duration_s is None or 0.0 < self.duration_s <= 3600.0, f"--duration {self.duration_s}",
+             "0 < S <= 3600 s"),
+            (1.0 <= self.tof_rate_hz <= 60.0, f"--tof-rate {self.tof_rate_hz}", "1..60 Hz"),
+            (1.0 <= self.camera_rate_hz <= 60.0, f"--camera-rate {self.camera_rate_hz}", "1..60 Hz"),
+            (1.0 <= self.laser_rate_hz <= 100.0, f"--laser-rate {self.laser_rate_hz}", "1..100 Hz"),
+            (1 <= self.jpeg_quality <= 100, f"--jpeg-quality {self.jpeg_quality}", "1..100"),
+            (self.height_m is None or 1.0 <= self.height_m <= 2.3, f"--height {self.height_m}", "1.0..2.3 m"),
+            (0.5 <= self.girth_scale <= 2.0, f"--girth {self.girth_scale}", "0.5..2.0"),
+            (1.0 <= self.distance_m <= 6.0, f"--distance {self.distance_m}", "1.0..6.0 m (the room and the ToF range)"),
+            (0.0 <= self.noise_scale <= 10.0, f"--noise {self.noise_scale}", "0..10"),
+            (self.bvh_scale is None or self.bvh_scale > 0.0, f"--bvh-scale {self.bvh_scale}", "> 0"),
+            (self.bvh_fps is None or self.bvh_fps > 0.0, f"--bvh-fps {self.bvh_fps}", "> 0"),
         ]
-        for ok, message in checks:
+        for ok, given, expected in checks:
             if not ok:
-                raise ConfigError(message)
+                raise ConfigError(f"{given}: expected {expected}")
 
     @property
     def motion_name(self) -> str:
@@ -176,7 +179,8 @@ class SimSummary:
         """A short human-readable report, one fact per line."""
         out = [
             f"wrote {self.out_path} ({self.size_bytes / 1e6:.2f} MB, {self.duration_s:.2f} s, {self.encoding})",
-            f"subject: motion {self.motion}, height {self.height_m:.2f} m, girth x{self.girth_scale:g}, seed {self.seed}",
+            f"subject: motion {self.motion}, height {self.height_m:.2f} m, girth x{self.girth_scale:g}, "
+            f"seed {self.seed}",
         ]
         out += [f"  {topic}: {count} messages" for topic, count in sorted(self.message_counts.items())]
         return out

@@ -5,8 +5,8 @@ point cloud), a colour camera (JPEG/PNG CompressedImage or rgb8 Image + CameraIn
 the static transforms, and the ground truth channel `/voodoo/ground_truth` (docs/contracts.md).
 Each sensor runs at its own rate and phase; header stamps are the simulated capture times (with a
 little jitter), log times the stamps plus a transport latency, as a recorder on the robot sees them.
-Messages are written in log-time order, rendered one at a time, so memory does not grow with the
-log's length.
+Messages are written in log-time order and rendered one at a time: memory hardly grows with the
+log's length (the schedule and the joint positions, 200 bytes per message).
 """
 
 from __future__ import annotations
@@ -19,11 +19,12 @@ import numpy as np
 
 from voodoo_cli.errors import ConfigError
 from voodoo_cli.outputs.atomic import atomic_output
-from voodoo_cli.sim.body import BODY_PART_NAMES, body_primitives
-from voodoo_cli.sim.logsink import TOPICS, open_sink
-from voodoo_cli.sim.motions import Motion, PlacedMotion, builtin_motion, place_motion
+from voodoo_cli.sim.body import body_primitives
+from voodoo_cli.sim.logsink import TOPICS, LogSink, open_sink
+from voodoo_cli.sim.motions import LEAVE_RAMP_S, Motion, PlacedMotion, builtin_motion, place_motion
 from voodoo_cli.sim.options import SimOptions, SimSummary
 from voodoo_cli.sim.render import (
+    StaticView,
     cast_view,
     color_measure,
     laser_measure,
@@ -41,7 +42,6 @@ __all__ = ["SensorSchedule", "build_motion", "sensor_schedule", "simulate_log"]
 DEFAULT_DURATION_S = 10.0
 DEFAULT_HEIGHT_M = 1.75
 FIXED_FRAME = "base_link"
-LEAVE_RAMP_S = 0.6
 
 # Per sensor: (phase of the first capture s, stamp jitter sd s, mean latency s, latency sd s)
 _TIMING = {
@@ -119,28 +119,81 @@ def _encode_color(rgb: np.ndarray, fmt: str, jpeg_quality: int) -> bytes:
     return buf.tobytes()
 
 
+@dataclass
+class _Renderer:
+    """Everything that stays fixed while a log is rendered, and one method per sensor message."""
+
+    options: SimOptions
+    rig: Rig
+    sink: LogSink
+    height_m: float
+    room_count: int
+    tof_view: StaticView
+    cam_view: StaticView
+    laser_view: StaticView
+    albedo: np.ndarray
+    nir: np.ndarray
+    background_rgb: np.ndarray
+    rngs: dict[str, np.random.Generator]
+
+    @classmethod
+    def build(cls, options: SimOptions, rig: Rig, sink: LogSink, placed: PlacedMotion, height_m: float) -> _Renderer:
+        room = room_primitives()
+        # The room is static and the robot stands still: each sensor's view of the room is cast once.
+        tof_view = static_view(room, rig.tof.origin_base, rig.tof.rays_base(), rig.tof)
+        cam_view = static_view(room, rig.camera.origin_base, rig.camera.rays_base(), rig.camera)
+        laser_view = static_view(room, rig.laser.origin_base, rig.laser.rays_base(), None)
+        # The person's parts come in a fixed order (BODY_PART_NAMES): one material table serves all frames.
+        probe = body_primitives(placed.joints_base(np.zeros(1))[0], height_m, options.girth_scale)
+        albedo, nir = material_table([p.material for p in room] + [p.material for p in probe])
+        rngs = {kind: np.random.default_rng([options.seed, k + 1]) for k, kind in enumerate(("tof", "camera", "laser"))}
+        return cls(options, rig, sink, height_m, len(room), tof_view, cam_view, laser_view, albedo, nir,
+                   shade_rgb(cam_view, albedo), rngs)
+
+    def tof(self, joints_xyz: np.ndarray, stamp_ns: int, log_ns: int) -> None:
+        body = body_primitives(joints_xyz, self.height_m, self.options.girth_scale)
+        frame = tof_measure(self.tof_view, cast_view(self.tof_view, body, self.room_count), self.nir,
+                            self.rngs["tof"], self.options.noise_scale)
+        tof = self.rig.tof
+        if self.options.depth_format == "image":
+            self.sink.write_image(TOPICS["depth_image"], tof.frame_id, frame.depth_mm_u16, "16UC1", stamp_ns, log_ns)
+            self.sink.write_camera_info(TOPICS["depth_info"], tof, stamp_ns, log_ns)
+            return
+        xyz = frame.range_m[..., None] * tof.rays_optical()
+        xyz[frame.range_m <= 0.0] = np.nan
+        intensity = np.minimum(frame.amplitude * 4000.0, 65535.0)  # in the range of SwissRanger amplitudes
+        xyzi = np.concatenate([xyz, intensity[..., None]], axis=-1).astype(np.float32)
+        self.sink.write_points(TOPICS["points"], tof.frame_id, xyzi, stamp_ns, log_ns)
+
+    def camera(self, joints_xyz: np.ndarray, stamp_ns: int, log_ns: int) -> None:
+        body = body_primitives(joints_xyz, self.height_m, self.options.girth_scale)
+        rgb = color_measure(cast_view(self.cam_view, body, self.room_count), self.albedo, self.background_rgb,
+                            self.room_count, self.rngs["camera"], self.options.noise_scale)
+        camera, fmt = self.rig.camera, self.options.color_format
+        if fmt == "raw":
+            self.sink.write_image(TOPICS["color_raw"], camera.frame_id, rgb, "rgb8", stamp_ns, log_ns)
+        else:
+            data = _encode_color(rgb, fmt, self.options.jpeg_quality)
+            self.sink.write_compressed(TOPICS["color_compressed"], camera.frame_id, fmt, data, stamp_ns, log_ns)
+        self.sink.write_camera_info(TOPICS["color_info"], camera, stamp_ns, log_ns)
+
+    def laser(self, joints_xyz: np.ndarray, stamp_ns: int, log_ns: int) -> None:
+        body = body_primitives(joints_xyz, self.height_m, self.options.girth_scale)
+        ranges, intensities = laser_measure(self.rig.laser, cast_view(self.laser_view, body, self.room_count),
+                                            self.nir, self.rngs["laser"], self.options.noise_scale)
+        self.sink.write_scan(self.rig.laser, ranges, intensities, 1.0 / self.options.laser_rate_hz, stamp_ns, log_ns)
+
+
 def simulate_log(out_path: str | Path, options: SimOptions) -> SimSummary:
     """Render the motion of `options` into the MCAP log `out_path` (written atomically); see the module doc."""
     options.check()
     out_path = Path(out_path)
     motion, duration_s = build_motion(options)
-    placed = place_motion(motion, options.yaw_deg, options.distance_m, options.events, CAMERA_HFOV_DEG)
-    rig = make_rig(tuple(options.tof_resolution))
-    room = room_primitives()
-    height_m = float(motion.height_m)
     if duration_s <= 1.0 / options.tof_rate_hz:
         raise ConfigError(f"--duration {duration_s:g} s is shorter than one ToF frame at {options.tof_rate_hz:g} Hz")
-
-    # Static views of the room, cast once per sensor.
-    tof_view = static_view(room, rig.tof.origin_base, rig.tof.rays_base(), rig.tof)
-    cam_view = static_view(room, rig.camera.origin_base, rig.camera.rays_base(), rig.camera)
-    laser_view = static_view(room, rig.laser.origin_base, rig.laser.rays_base(), None)
-    tof_rays_optical = rig.tof.rays_optical()
-    probe = body_primitives(placed.joints_base(np.zeros(1))[0], height_m, options.girth_scale)
-    assert [p.name for p in probe] == list(BODY_PART_NAMES)
-    albedo, nir = material_table([p.material for p in room] + [p.material for p in probe])
-    first_body_id = len(room)
-    background_rgb = shade_rgb(cam_view, albedo)
+    placed = place_motion(motion, options.yaw_deg, options.distance_m, options.events, CAMERA_HFOV_DEG)
+    rig = make_rig(tuple(options.tof_resolution))
+    height_m = float(motion.height_m)
 
     start_ns = int(options.start_time_ns)
     timing_rng = np.random.default_rng([options.seed, 0])
@@ -149,69 +202,39 @@ def simulate_log(out_path: str | Path, options: SimOptions) -> SimSummary:
         "camera": sensor_schedule("camera", options.camera_rate_hz, duration_s, start_ns, timing_rng),
         "laser": sensor_schedule("laser", options.laser_rate_hz, duration_s, start_ns, timing_rng),
     }
+    # Joint positions at every capture time (16 x 3 floats per message: small even for long logs).
     joints = {kind: placed.joints_base(s.t_s) for kind, s in schedules.items()}
-    rngs = {kind: np.random.default_rng([options.seed, k + 1]) for k, kind in enumerate(("tof", "camera", "laser"))}
+    # Every message in log-time order: the truth at the depth stamp, each sensor at stamp + latency.
     queue = [(int(s.log_ns[i]), _KIND_ORDER[kind], i, kind) for kind, s in schedules.items() for i in range(len(s.t_s))]
     queue += [(int(s), _KIND_ORDER["truth"], i, "truth") for i, s in enumerate(schedules["tof"].stamp_ns)]
     heapq.heapify(queue)
 
     subject = {"height_m": round(height_m, 4), "girth_scale": options.girth_scale, "motion": options.motion_name,
                "yaw_deg": placed.yaw_deg, "distance_m": placed.distance_m}
+    tof = schedules["tof"]
     with atomic_output(out_path, "wb") as stream:
         sink = open_sink(options.encoding, stream, options.compression)
+        renderer = _Renderer.build(options, rig, sink, placed, height_m)
         sink.write_tf_static(start_ns, start_ns, rig.transforms)
         while queue:
             log_ns, _, i, kind = heapq.heappop(queue)
             if kind == "truth":
-                tof = schedules["tof"]
                 P = joints["tof"][i]
-                truth = {
+                sink.write_truth(log_ns, {
                     "timestamp_ns": int(tof.stamp_ns[i]), "frame_id": FIXED_FRAME, "frame": i,
                     "joints": {name: [round(float(v), 5) for v in P[k]] for k, name in enumerate(HANIM_JOINTS)},
                     "subject": subject,
                     "tof_visible_fraction": round(_visible_fraction(rig, P), 4),
                     "events": _active_events(placed, float(tof.t_s[i]), float(tof.t_s[i - 1]) if i else -1.0),
                     "seed": options.seed,
-                }
-                sink.write_truth(log_ns, truth)
-                continue
-            schedule = schedules[kind]
-            stamp_ns = int(schedule.stamp_ns[i])
-            body = body_primitives(joints[kind][i], height_m, options.girth_scale)
-            if kind == "tof":
-                frame = tof_measure(tof_view, cast_view(tof_view, body, first_body_id), nir, rngs["tof"],
-                                    options.noise_scale)
-                if options.depth_format == "image":
-                    sink.write_image(TOPICS["depth_image"], rig.tof.frame_id, frame.depth_mm_u16, "16UC1",
-                                     stamp_ns, log_ns)
-                    sink.write_camera_info(TOPICS["depth_info"], rig.tof, stamp_ns, log_ns)
-                else:
-                    xyz = frame.range_m[..., None] * tof_rays_optical
-                    valid = frame.range_m > 0.0
-                    xyz[~valid] = np.nan
-                    intensity = np.minimum(frame.amplitude * 4000.0, 65535.0)
-                    xyzi = np.concatenate([xyz, intensity[..., None]], axis=-1).astype(np.float32)
-                    sink.write_points(TOPICS["points"], rig.tof.frame_id, xyzi, stamp_ns, log_ns)
-            elif kind == "camera":
-                rgb = color_measure(cast_view(cam_view, body, first_body_id), albedo, background_rgb, first_body_id,
-                                    rngs["camera"], options.noise_scale)
-                if options.color_format == "raw":
-                    sink.write_image(TOPICS["color_raw"], rig.camera.frame_id, rgb, "rgb8", stamp_ns, log_ns)
-                else:
-                    data = _encode_color(rgb, options.color_format, options.jpeg_quality)
-                    sink.write_compressed(TOPICS["color_compressed"], rig.camera.frame_id, options.color_format,
-                                          data, stamp_ns, log_ns)
-                sink.write_camera_info(TOPICS["color_info"], rig.camera, stamp_ns, log_ns)
+                })
             else:
-                ranges, intensities = laser_measure(rig.laser, cast_view(laser_view, body, first_body_id), nir,
-                                                    rngs["laser"], options.noise_scale)
-                sink.write_scan(rig.laser, ranges, intensities, 1.0 / options.laser_rate_hz, stamp_ns, log_ns)
+                getattr(renderer, kind)(joints[kind][i], int(schedules[kind].stamp_ns[i]), log_ns)
         sink.finish()
         counts = dict(sink.counts)
-    tof = schedules["tof"]
+    end_ns = max((int(s.log_ns[-1]) for s in schedules.values() if len(s.log_ns)), default=start_ns)
     return SimSummary(
         out_path=out_path, duration_s=float(duration_s), size_bytes=out_path.stat().st_size, message_counts=counts,
         motion=options.motion_name, height_m=height_m, girth_scale=options.girth_scale, encoding=options.encoding,
-        seed=options.seed, start_ns=start_ns, end_ns=int(max(s.log_ns[-1] for s in schedules.values()) if len(tof.t_s)
-                                                          else start_ns),
+        seed=options.seed, start_ns=start_ns, end_ns=end_ns,
     )

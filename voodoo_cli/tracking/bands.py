@@ -68,18 +68,27 @@ def band_rows(
     artificial_per_measured: float,
     min_limb_weight: float,
     target: str,
+    goal_poses: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Artificial correspondences for this step, in the acting limb's frame.
 
-    `limb2fixed` (L, 4, 4); `measured_weight` (L,) sum of measured weights per limb this step.
+    `limb2fixed` (L, 4, 4) the current poses; `measured_weight` (L,) sum of measured weights per limb
+    this step. `goal_poses` (L, 4, 4), default `limb2fixed`: where the band points are taken from — the
+    ICP loop passes each limb's pose after a fit to its measurements alone, so a motion the whole body
+    agrees on is not held back by bands pointing at the neighbours' old places.
     Returns model points (3, B), data points (3, B), weights (B,); the limb of row i is `table.limb[i]`.
     `target`: "partner" pulls each band point onto the partner's (paper), "midpoint" onto their middle.
     """
     R = limb2fixed[:, :3, :3]
     t = limb2fixed[:, :3, 3]
-    own_w = np.einsum("bij,jb->ib", R[table.limb], table.model_limb) + t[table.limb].T
-    other_w = np.einsum("bij,jb->ib", R[table.partner], table.partner_limb) + t[table.partner].T
-    goal = other_w if target == "partner" else 0.5 * (own_w + other_w)
+    G = limb2fixed if goal_poses is None else goal_poses
+    Rg = G[:, :3, :3]
+    tg = G[:, :3, 3]
+    other_w = np.einsum("bij,jb->ib", Rg[table.partner], table.partner_limb) + tg[table.partner].T
+    if target == "partner":
+        goal = other_w
+    else:
+        goal = 0.5 * (np.einsum("bij,jb->ib", Rg[table.limb], table.model_limb) + tg[table.limb].T + other_w)
     data = np.einsum("bji,jb->ib", R[table.limb], goal - t[table.limb].T)
     base = np.maximum(measured_weight[table.limb], min_limb_weight)
     return table.model_limb, data, table.unit_weight * artificial_per_measured * base

@@ -83,7 +83,7 @@ def _shared(dist, limb, groups, adjacency, margin):
 
 
 def _exclusive(dist, limb, groups, adjacency, margin):
-    return dist <= groups.group_min(dist)
+    return limb == groups.nearest_limb(dist, limb)  # one limb per point, also on ties
 
 
 def _adjacent(dist, limb, groups, adjacency, margin):
@@ -117,7 +117,7 @@ def candidate_pairs(
     lo, hi = limb_box_corners(params)
     inbox = np.all((q >= (lo - enlargement_m)[:, :, None]) & (q <= (hi + enlargement_m)[:, :, None]), axis=1)
     li, pi = np.nonzero(inbox)
-    _, d = closest_point_on_limbs(np.ascontiguousarray(q[li, :, pi].T), np.ascontiguousarray(params[li].T))
+    _, d, _ = closest_point_on_limbs(np.ascontiguousarray(q[li, :, pi].T), np.ascontiguousarray(params[li].T))
     return li, pi, d
 
 
@@ -144,7 +144,9 @@ def downsample(limb_idx: np.ndarray, n_limbs: int, factor: float, min_points: in
     A limb with c pairs keeps min(c, max_points, max(min_points, round(factor * c))) of them.
     """
     counts = np.bincount(limb_idx, minlength=n_limbs)
-    keep_n = np.minimum(np.minimum(counts, max_points), np.maximum(min_points, np.rint(factor * counts))).astype(np.int64)
+    keep_n = np.minimum(np.minimum(counts, max_points), np.maximum(min_points, np.rint(factor * counts))).astype(
+        np.int64
+    )
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
     rank = np.arange(limb_idx.size) - starts[limb_idx]
     c = np.maximum(counts[limb_idx], 1)

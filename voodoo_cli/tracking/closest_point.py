@@ -1,15 +1,18 @@
 """Closest point on the surface of a degenerate cylinder (paper 3.2 / 5.2 "Closest point computation").
 
 The hot loop of the tracker: it runs for every sampled point in every ICP step, so it works on flat
-arrays (one row per point, with that row's limb parameters gathered) and has no loop over points.
+arrays (structure of arrays: coordinates in rows, one column per point, with that point's limb
+parameters gathered) and has no loop over points.
 
 Surface = side + both caps. The side is ruled: for a direction (cos t, sin t) its generator runs from
 (a0 cos t, b0 sin t, 0) to (a1 cos t, b1 sin t, L). We alternate (i) the closest point of the
 cross-section ellipse at the current height (evolute iteration: project the point onto the osculating
 circle at the current estimate and map back to the ellipse; no trigonometry) and (ii) the closest
 point on that generator. Every candidate is a true surface point, so a distance is never
-under-estimated; tests bound the over-estimate against brute force (outside: < 0.5 mm).
-Caps: the point's foot on a cap plane counts when it lies inside that cap's ellipse.
+under-estimated; tests bound the over-estimate against brute force (< 0.5 mm). Caps: the point's foot
+on a cap plane counts when it lies inside that cap's ellipse. The cost is dominated by divisions and
+square roots (about 4 per evolute iteration), so reciprocals are shared and, inside the ICP loop, the
+previous step's direction warm-starts a single alternation.
 """
 
 from __future__ import annotations
@@ -19,6 +22,8 @@ import numpy as np
 __all__ = ["closest_point_on_limbs", "ellipse_closest_direction"]
 
 _TINY = 1e-12
+_DEEP = 0.9  # scaled radius below which an inside point gets the extra starts ...
+_ECCENTRIC = 0.1  # ... if its cross-section's half-axes differ by more than this fraction
 
 
 def ellipse_closest_direction(
@@ -28,26 +33,30 @@ def ellipse_closest_direction(
 
     All arrays (N,), first quadrant (px, py >= 0, tx, ty >= 0); returns the refined unit (tx, ty).
     """
+    inv_a = 1.0 / a
+    inv_b = 1.0 / b
     c = a * a - b * b
+    ca = c * inv_a
+    cb = c * inv_b
     for _ in range(iterations):
-        ex = c * (tx * tx * tx) / a  # centre of curvature (on the evolute) at the current estimate
-        ey = -c * (ty * ty * ty) / b
+        ex = ca * (tx * tx * tx)  # centre of curvature (on the evolute) at the current estimate
+        ey = -cb * (ty * ty * ty)
         rx = a * tx - ex
         ry = b * ty - ey
         qx = px - ex
         qy = py - ey
         k = np.sqrt((rx * rx + ry * ry) / np.maximum(qx * qx + qy * qy, _TINY))  # radius / distance
-        tx = np.minimum(np.maximum((qx * k + ex) / a, 1e-15), 1.0)  # > 0: (tx, ty) never vanishes
-        ty = np.minimum(np.maximum((qy * k + ey) / b, 0.0), 1.0)
-        n = np.sqrt(tx * tx + ty * ty)
-        tx = tx / n
-        ty = ty / n
+        tx = np.minimum(np.maximum((qx * k + ex) * inv_a, 1e-15), 1.0)  # > 0: (tx, ty) never vanishes
+        ty = np.minimum(np.maximum((qy * k + ey) * inv_b, 0.0), 1.0)
+        inv_n = 1.0 / np.sqrt(tx * tx + ty * ty)
+        tx = tx * inv_n
+        ty = ty * inv_n
     return tx, ty
 
 
-def _side(px, py, qz, a0, b0, da, db, length, tx, ty, ellipse_iterations):
-    """Closest side point (first quadrant) from the start direction (tx, ty): (sx, sy, sz, distance)."""
-    s = np.minimum(np.maximum(qz / length, 0.0), 1.0)
+def _side(px, py, qz, a0, b0, da, db, length, inv_length, tx, ty, ellipse_iterations):
+    """Closest side point (first quadrant) from the start direction (tx, ty): (sx, sy, sz, d, tx, ty)."""
+    s = np.minimum(np.maximum(qz * inv_length, 0.0), 1.0)
     a = a0 + da * s
     b = b0 + db * s
     dz2 = length * length
@@ -67,66 +76,74 @@ def _side(px, py, qz, a0, b0, da, db, length, tx, ty, ellipse_iterations):
     ex = px - sx
     ey = py - sy
     ez = qz - sz
-    return sx, sy, sz, np.sqrt(ex * ex + ey * ey + ez * ez)
+    return sx, sy, sz, np.sqrt(ex * ex + ey * ey + ez * ez), tx, ty
 
 
 def _projection_start(px, py, a, b, along_y):
     """Start direction from the projection onto the ellipse parallel to y (`along_y`) or to x."""
     ux = px / a
     uy = py / b
-    tx = np.where(along_y, ux, np.sqrt(np.maximum(1.0 - uy * uy, 0.0)))
-    ty = np.where(along_y, np.sqrt(np.maximum(1.0 - ux * ux, 0.0)), uy)
+    tx = np.maximum(ux if along_y else np.sqrt(np.maximum(1.0 - uy * uy, 0.0)), 1e-15)
+    ty = np.sqrt(np.maximum(1.0 - ux * ux, 0.0)) if along_y else uy
     n = np.sqrt(tx * tx + ty * ty)
     return tx / n, ty / n
 
 
 def closest_point_on_limbs(
-    q_xyz: np.ndarray, params: np.ndarray, *, ellipse_iterations: tuple[int, ...] = (2, 1)
-) -> tuple[np.ndarray, np.ndarray]:
-    """Closest surface points of degenerate cylinders (structure of arrays: coordinates in rows).
+    q_xyz: np.ndarray,
+    params: np.ndarray,
+    *,
+    ellipse_iterations: tuple[int, ...] = (2, 1),
+    start: tuple[np.ndarray, np.ndarray] | None = None,
+) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """Closest surface points of degenerate cylinders.
 
     `q_xyz` (3, N): each point in its own limb's frame; `params` (5, N): that limb's
     [a0, b0, a1, b1, length] (gathered per point). Returns the closest points (3, N) in the same limb
-    frames and the distances (N,) in metres. `ellipse_iterations`: evolute iterations in each of the
-    height/direction alternations.
+    frames, the distances (N,) in metres, and the side directions (tx, ty) found, which can warm-start
+    the next call for nearly the same points (`start`). `ellipse_iterations`: evolute iterations in
+    each height/direction alternation.
     """
     qx, qy, qz = q_xyz
     a0, b0, a1, b1, length = params
     da = a1 - a0
     db = b1 - b0
+    inv_length = 1.0 / length
     px = np.abs(qx)
     py = np.abs(qy)
 
-    s = np.minimum(np.maximum(qz / length, 0.0), 1.0)
+    s = np.minimum(np.maximum(qz * inv_length, 0.0), 1.0)
     a = a0 + da * s
     b = b0 + db * s
     ux = px / a
     uy = py / b
     n = np.sqrt(ux * ux + uy * uy)
-    # Outside the cross-section: start radially in the ellipse's scaled coordinates. Inside (where a
-    # radial start can sit on the stationary point of the wrong axis): from both projections onto the
-    # ellipse, parallel to x and to y, keeping the better (inside points are few while tracking).
-    inside = n < 1.0
-    tx = ux / np.maximum(n, _TINY)
-    ty = np.where(n < _TINY, 1.0, uy / np.maximum(n, _TINY))
-    sx, sy, sz, d_side = _side(px, py, qz, a0, b0, da, db, length, tx, ty, ellipse_iterations)
-    rows = np.flatnonzero(inside)
+    if start is not None:
+        tx, ty = start
+    else:  # outside the cross-section: start radially in the ellipse's scaled coordinates
+        inv_n = 1.0 / np.maximum(n, _TINY)
+        tx = np.maximum(ux * inv_n, 1e-15)
+        ty = np.where(n < _TINY, 1.0, uy * inv_n)
+    sx, sy, sz, d_side, tx, ty = _side(px, py, qz, a0, b0, da, db, length, inv_length, tx, ty, ellipse_iterations)
+    # Deep inside an eccentric cross-section, where a start can sit in the basin of the wrong axis: also
+    # start from both projections onto the ellipse, parallel to x and to y, keeping the best. (Near the
+    # surface, where noisy data points lie, and for near-circular sections the first start is right.)
+    rows = np.flatnonzero((n < _DEEP) & (np.abs(a - b) > _ECCENTRIC * np.maximum(a, b)))
     if rows.size:
-        sub = (px[rows], py[rows], qz[rows], a0[rows], b0[rows], da[rows], db[rows], length[rows])
-        best = None
+        sub = (px[rows], py[rows], qz[rows], a0[rows], b0[rows], da[rows], db[rows], length[rows], inv_length[rows])
         for along_y in (False, True):
-            txi, tyi = _projection_start(sub[0], sub[1], a[rows], b[rows], along_y)
-            cand = _side(*sub, txi, tyi, ellipse_iterations)
-            best = cand if best is None else tuple(np.where(cand[3] < best[3], c, o) for c, o in zip(cand, best))
-        better = best[3] < d_side[rows]
-        keep = rows[better]
-        sx[keep], sy[keep], sz[keep], d_side[keep] = (v[better] for v in best)
+            cand = _side(*sub, *_projection_start(sub[0], sub[1], a[rows], b[rows], along_y), (2, 1))
+            better = cand[3] < d_side[rows]
+            keep = rows[better]
+            sx[keep], sy[keep], sz[keep], d_side[keep], tx[keep], ty[keep] = (v[better] for v in cand)
 
     # caps: the foot of the point on each cap plane, when it lies inside the cap ellipse
-    in_bottom = (px / a0) ** 2 + (py / b0) ** 2 <= 1.0
-    in_top = (px / a1) ** 2 + (py / b1) ** 2 <= 1.0
-    d_bottom = np.where(in_bottom, np.abs(qz), np.inf)
-    d_top = np.where(in_top, np.abs(qz - length), np.inf)
+    xb = px / a0
+    yb = py / b0
+    xt = px / a1
+    yt = py / b1
+    d_bottom = np.where(xb * xb + yb * yb <= 1.0, np.abs(qz), np.inf)
+    d_top = np.where(xt * xt + yt * yt <= 1.0, np.abs(qz - length), np.inf)
 
     use_bottom = (d_bottom < d_side) & (d_bottom <= d_top)
     use_top = (d_top < d_side) & ~use_bottom
@@ -135,4 +152,4 @@ def closest_point_on_limbs(
     out[0] = np.where(on_cap, qx, np.copysign(sx, qx))
     out[1] = np.where(on_cap, qy, np.copysign(sy, qy))
     out[2] = np.where(use_bottom, 0.0, np.where(use_top, length, sz))
-    return out, np.minimum(d_side, np.minimum(d_bottom, d_top))
+    return out, np.minimum(d_side, np.minimum(d_bottom, d_top)), (tx, ty)

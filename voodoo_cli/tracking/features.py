@@ -36,7 +36,8 @@ def feature_table(body: BodyModel, face_weight: float, hand_weight: float) -> Fe
     points = dict(body.hanim_joints)
     points.update(body.features)  # feature names win over joint names
     names = tuple(points)
-    weights = [face_weight if n == "face" else hand_weight if "hand" in n else hand_weight for n in names]
+    # the face has its own weight; hands and any other attachment point (H-Anim joints) the hand weight
+    weights = [face_weight if n == "face" else hand_weight for n in names]
     return FeatureTable(
         names=names,
         limb=np.array([idx[points[n].limb] for n in names], dtype=np.intp),

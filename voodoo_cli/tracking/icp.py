@@ -37,6 +37,7 @@ class BodyTables:
     features: FeatureTable
     hold_limb: np.ndarray  # (H,) limb of each hold row
     hold_points: np.ndarray  # (3, H) points in their limb frame: model = data, tiny weight
+    reach: np.ndarray  # (L,) farthest surface point from the limb origin (rotation -> displacement)
 
     @property
     def n_limbs(self) -> int:
@@ -60,6 +61,7 @@ def body_tables(body: BodyModel, settings: TrackerSettings) -> BodyTables:
         features=feature_table(body, settings.features.face_weight, settings.features.hand_weight),
         hold_limb=np.repeat(np.arange(L), 4),
         hold_points=np.ascontiguousarray(pts.reshape(-1, 3).T),
+        reach=np.hypot(params[:, 4], np.max(params[:, :4], axis=1)),
     )
 
 
@@ -71,10 +73,10 @@ class FrameInputs:
     frame, `limb` (K,), `weight` (K,), `gated` (K,) bool — False for pre-assigned points, which neither
     the maximum distance nor the overlap policy drops. A point inside several limb boxes has one row per
     candidate limb; the overlap policy picks among them again in every step, by the exact surface
-    distance at the current poses (so an assignment made from a poor start is corrected in the loop). Rays: `ray_origins` / `ray_dirs` (M, 3), `ray_features`,
-    `ray_weights` (M,) (NaN = use the feature's default). Point-to-point rows (labelled points naming a
-    feature or H-Anim joint): `p2p_points` (3, J) fixed frame, `p2p_feature` (J,) index into the
-    feature table, `p2p_weight` (J,).
+    distance at the current poses (so an assignment made from a poor start is corrected in the loop).
+    Rays: `ray_origins` / `ray_dirs` (M, 3), `ray_features`, `ray_weights` (M,) (NaN = use the feature's
+    default). Point-to-point rows (labelled points naming a feature or H-Anim joint): `p2p_points`
+    (3, J) fixed frame, `p2p_feature` (J,) index into the feature table, `p2p_weight` (J,).
     """
 
     points: np.ndarray
@@ -116,6 +118,14 @@ def _to_limb(R: np.ndarray, t: np.ndarray, limb: np.ndarray, p: np.ndarray) -> n
                      Rg[2] * d0 + Rg[5] * d1 + Rg[8] * d2])  # fmt: skip
 
 
+def _as_transforms(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    out = np.zeros((R.shape[0], 4, 4))
+    out[:, :3, :3] = R
+    out[:, :3, 3] = t
+    out[:, 3, 3] = 1.0
+    return out
+
+
 def run_icp(
     limb2fixed: np.ndarray,
     frame: FrameInputs,
@@ -142,6 +152,7 @@ def run_icp(
     residual = np.nan
     inlier_ratio = np.nan
     inliers = 0
+    direction = None
     n_meas = 0
     n_rays = 0
     for step in range(max_steps):
@@ -149,7 +160,12 @@ def run_icp(
         R = T[:, :3, :3]
         t = T[:, :3, 3]
         q = _to_limb(R, t, frame.limb, frame.points)
-        c, d = closest_point_on_limbs(q, params_rows)
+        # the first step searches fully; later ones start from the previous step's directions (the limbs
+        # moved little), one alternation: about a third of the cost at the same accuracy (tests)
+        if direction is None:
+            c, d, direction = closest_point_on_limbs(q, params_rows)
+        else:
+            c, d, direction = closest_point_on_limbs(q, params_rows, start=direction, ellipse_iterations=(1,))
         keep = ((d <= max_d) & resolve_overlap(d, frame.limb, groups, policy, tables.adjacency, margin)) | ~frame.gated
         x_m, p_m, w_m, l_m = c[:, keep], q[:, keep], frame.weight[keep], frame.limb[keep]
         if n_gated:
@@ -177,25 +193,26 @@ def run_icp(
         t2 = clock()
 
         measured_per_limb = np.bincount(l_meas, weights=w_meas, minlength=L)
+        m_meas = moments(x_meas, p_meas, w_meas, l_meas, L)
+        m_hold = moments(tables.hold_points, tables.hold_points, hold_w, tables.hold_limb, L)
+        # predictor: every limb fitted to its own measurements; the bands then pull towards where the
+        # neighbours are going, not where they were (a whole-body motion is not held back by the bands)
+        R_own, t_own = fit_rigid(m_meas + m_hold)
+        goal = T @ _as_transforms(R_own, t_own)
         x_b, p_b, w_b = band_rows(
-            tables.bands, T, measured_per_limb, k_art, settings.joints.min_limb_weight, settings.joints.band_target
-        )
-        x_a = np.concatenate([x_b, tables.hold_points], axis=1)
-        p_a = np.concatenate([p_b, tables.hold_points], axis=1)
-        w_a = np.concatenate([w_b, hold_w])
-        l_a = np.concatenate([tables.bands.limb, tables.hold_limb])
+            tables.bands, T, measured_per_limb, k_art, settings.joints.min_limb_weight, settings.joints.band_target,
+            goal,
+        )  # fmt: skip
         t3 = clock()
 
-        m_meas = moments(x_meas, p_meas, w_meas, l_meas, L)
-        m_all = m_meas + moments(x_a, p_a, w_a, l_a, L)
-        dR, dt = fit_rigid(m_all)
-        delta = np.zeros((L, 4, 4))
-        delta[:, :3, :3] = dR
-        delta[:, :3, 3] = dt
-        delta[:, 3, 3] = 1.0
-        T = T @ delta
+        dR, dt = fit_rigid(m_meas + m_hold + moments(x_b, p_b, w_b, tables.bands.limb, L))
+        T = T @ _as_transforms(dR, dt)
         W = m_meas[:, 0].sum()
-        before = np.sqrt(residual_sq(m_meas, np.broadcast_to(np.eye(3), (L, 3, 3)), np.zeros((L, 3))).sum() / W) if W > 0 else np.nan
+        before = (
+            np.sqrt(residual_sq(m_meas, np.broadcast_to(np.eye(3), (L, 3, 3)), np.zeros((L, 3))).sum() / W)
+            if W > 0
+            else np.nan
+        )
         residual = np.sqrt(residual_sq(m_meas, dR, dt).sum() / W) if W > 0 else np.nan
         t4 = clock()
 
@@ -215,8 +232,14 @@ def run_icp(
                 seconds=stage,
             )
         )
-        # paper 3.2 step 6: stop when this step no longer lowers the error by epsilon
-        if not np.isfinite(before) or before - residual < settings.icp.epsilon_m:
+        # paper 3.2 step 6: stop when this step no longer lowers the error by epsilon. Under sensor noise
+        # the error is flat near the optimum (a pose change of millimetres barely moves an RMS of 8 mm),
+        # so we also require that no limb moved more than min_motion_m (its points' largest shift)
+        angle = np.arccos(np.clip((np.trace(dR, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0))
+        motion = float(np.max(np.linalg.norm(dt, axis=1) + angle * tables.reach)) if L else 0.0
+        if not np.isfinite(before) or (
+            before - residual < settings.icp.epsilon_m and motion < settings.icp.min_motion_m
+        ):
             break
     return IcpResult(
         limb2fixed=T,

@@ -24,6 +24,7 @@ FORMAT = "voodoo-tracker-settings"
 @dataclass(frozen=True)
 class BodyBox:
     enlargement_m: float
+    floor_margin_m: float
 
 
 @dataclass(frozen=True)
@@ -71,6 +72,7 @@ class Joints:
 class Icp:
     max_steps: int
     epsilon_m: float
+    min_motion_m: float
     init_steps: int
 
 
@@ -176,7 +178,9 @@ def load_settings(path: str | Path | None = None, overrides: dict[str, Any] | No
         except OSError as exc:
             raise ConfigError(f"cannot read tracker settings: {exc.strerror or exc}", path=path) from exc
         except json.JSONDecodeError as exc:
-            raise ConfigError(f"is not JSON (line {exc.lineno}: {exc.msg}); expected tracker settings", path=path) from None
+            raise ConfigError(
+                f"is not JSON (line {exc.lineno}: {exc.msg}); expected tracker settings", path=path
+            ) from None
         if not isinstance(user, dict):
             raise ConfigError("is not a JSON object; expected tracker settings", path=path)
         doc = _merge(doc, user)

@@ -50,6 +50,7 @@ class Tracker:
         self._history: list[tuple[int, np.ndarray]] = []
         self._poses: np.ndarray | None = None
         self._lost = False
+        self._floor: float | None = None  # floor height along up_fixed, found when (re)initialising
         self._monitor = LossMonitor(settings.loss)
 
     def _set_body(self, body: BodyModel) -> None:
@@ -60,7 +61,9 @@ class Tracker:
         self._feature_of = {n: i for i, n in enumerate(self.tables.features.names)}
 
     # --- one frame ----------------------------------------------------------------------------
-    def track(self, stamp_ns: int, measurements: Measurements, init: dict[str, np.ndarray] | None = None) -> FrameResult:
+    def track(
+        self, stamp_ns: int, measurements: Measurements, init: dict[str, np.ndarray] | None = None
+    ) -> FrameResult:
         """Estimate the pose at `stamp_ns`; `init` (limb name -> limb2fixed (4, 4)) forces the start."""
         s = self.settings
         t_start = self.clock()
@@ -87,8 +90,46 @@ class Tracker:
             if start is None:
                 start = self._poses
 
+        if initialising and points.shape[1]:
+            # the floor: the lowest points along up (kept until the next initialisation)
+            self._floor = float(np.percentile(self.up_fixed @ points, 1.0))
+        frame, counts, seconds = self.prepare_frame(points, weights, measurements, start)
+
+        result = run_icp(
+            start, frame, self.tables, s, s.icp.init_steps if initialising else s.icp.max_steps, self.clock
+        )
+        poses = result.limb2fixed
+        status = self._update_status(
+            frame_is_bad(s.loss, counts[0], result.inlier_ratio, result.residual_m), initialising, reinit
+        )
+        if status != "lost":
+            self._history = [*self._history[-(_HISTORY - 1) :], (int(stamp_ns), poses)]
+        self._poses = poses
+        seconds.update(result.seconds)
+        seconds["total"] = self.clock() - t_start
+        timing = FrameTiming(
+            n_after_body_box=counts[0],
+            n_after_limb_boxes=counts[1],
+            n_after_downsampling=counts[2],
+            n_correspondences=result.n_correspondences,
+            seconds=seconds,
+        )
+        return self._result(stamp_ns, status, result, poses, timing)
+
+    def prepare_frame(
+        self, points: np.ndarray, weights: np.ndarray, measurements: Measurements, start: np.ndarray
+    ) -> tuple[FrameInputs, tuple[int, int, int], dict[str, float]]:
+        """Steps 1-3 at the start poses (L, 4, 4): body box, limb boxes, downsampling.
+
+        `points` (3, N) fixed frame, `weights` (N,). Returns what the ICP loop matches, the counts after
+        each filter (body box, limb boxes, downsampling) and the seconds of each stage.
+        """
+        s = self.settings
         t0 = self.clock()
         in_body = body_box_mask(points, start, self.tables.params, s.body_box.enlargement_m)
+        if self._floor is not None:
+            # floor points near the feet would pull the shanks down and keep a vanished person "tracked"
+            in_body &= self.up_fixed @ points > self._floor + s.body_box.floor_margin_m
         pts = points[:, in_body]
         w = weights[in_body]
         t1 = self.clock()
@@ -98,7 +139,8 @@ class Tracker:
                                          s.limb_boxes.share_margin_m).sum())  # fmt: skip
         t2 = self.clock()
         # downsample points per "home" limb (the nearest at the start pose), then keep every candidate row of
-        # the kept points within candidate_margin_m of its nearest: the policy re-decides among them in each ICP step
+        # the kept points within candidate_margin_m of its nearest: the policy re-decides among them in each
+        # ICP step
         home = groups.nearest_limb(dist, li)[groups.order][groups.starts]
         point_of_group = pi[groups.order][groups.starts]
         by_home = np.argsort(home, kind="stable")
@@ -110,26 +152,8 @@ class Tracker:
         rows = kept_point[pi] & near
         frame = self._frame_inputs(pts[:, pi[rows]], li[rows], w[pi[rows]], pi[rows], measurements)
         t3 = self.clock()
-
-        result = run_icp(start, frame, self.tables, s, s.icp.init_steps if initialising else s.icp.max_steps, self.clock)
-        poses = result.limb2fixed
-        status = self._update_status(
-            frame_is_bad(s.loss, int(in_body.sum()), result.inlier_ratio, result.residual_m), initialising, reinit
-        )
-        if status != "lost":
-            self._history = [*self._history[-(_HISTORY - 1) :], (int(stamp_ns), poses)]
-        self._poses = poses
-        seconds = {"body_box": t1 - t0, "limb_boxes": t2 - t1, "downsampling": t3 - t2}
-        seconds.update(result.seconds)
-        seconds["total"] = self.clock() - t_start
-        timing = FrameTiming(
-            n_after_body_box=int(in_body.sum()),
-            n_after_limb_boxes=n_assigned,
-            n_after_downsampling=int(kept.sum()),
-            n_correspondences=result.n_correspondences,
-            seconds=seconds,
-        )
-        return self._result(stamp_ns, status, result, poses, timing)
+        counts = (int(in_body.sum()), n_assigned, int(kept.sum()))
+        return frame, counts, {"body_box": t1 - t0, "limb_boxes": t2 - t1, "downsampling": t3 - t2}
 
     # --- helpers --------------------------------------------------------------------------------
     def _frame_inputs(

@@ -1,0 +1,248 @@
+"""The tracker end to end on synthetic data rendered from the body models (seeded)."""
+
+from __future__ import annotations
+
+import itertools
+import json
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+from tracking_synth import (
+    facing_camera,
+    joint_errors,
+    measurements,
+    perturb,
+    pose_body,
+    random_rotvecs,
+    render,
+    surface_points,
+)
+
+from voodoo_cli.model import body_from_json, load_body_model, shipped_body_path
+from voodoo_cli.tracking import STAGES, STEP_STAGES, Tracker, load_settings
+from voodoo_cli.tracking.types import FrameResult
+
+CONVERGE = {"icp.epsilon_m": 0.0, "icp.max_steps": 40, "icp.init_steps": 40}
+
+
+@pytest.fixture(scope="module")
+def human():
+    return load_body_model()
+
+
+def _track(body, settings, frames, init):
+    tracker = Tracker(body, settings)
+    results = [tracker.track(i, measurements(pts), init=init if i == 0 else None) for i, pts in enumerate(frames)]
+    return tracker, results
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_recovers_random_poses_from_a_perturbed_start(human, seed):
+    """Property: random plausible pose -> exact surface points -> every joint within 1 cm."""
+    rng = np.random.default_rng(seed)
+    truth = pose_body(
+        human, facing_camera(2.5, rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5)), random_rotvecs(human, rng)
+    )
+    pts = surface_points(human, truth)
+    start = perturb(truth, rng, trans_m=0.04, rot_rad=0.06)
+    _, results = _track(human, load_settings(overrides=CONVERGE), [pts, pts], start)
+    errors = joint_errors(human, results[-1].limb2fixed, truth)
+    assert max(errors.values()) < 0.01, errors
+    assert results[-1].status == "tracking"
+
+
+def test_one_sided_noisy_view_stays_close(human):
+    """A ToF-like view (one side, self-occlusion, 1 cm noise along the rays) from a perturbed start."""
+    rng = np.random.default_rng(11)
+    truth = pose_body(human, facing_camera(2.5), random_rotvecs(human, rng, scale=0.6))
+    frames = [render(human, truth, noise_m=0.01, rng=rng) for _ in range(6)]
+    _, results = _track(human, load_settings(), frames, perturb(truth, rng, 0.04, 0.05))
+    errors = joint_errors(human, results[-1].limb2fixed, truth)
+    assert np.mean(list(errors.values())) < 0.03, errors
+    assert all(r.status == "tracking" for r in results)
+
+
+def test_walking_sideways_stays_captured(human):
+    """8 cm a frame sideways (DESIGN.md: 5-10 cm at 15 Hz): the prediction keeps the model on the person."""
+    rng = np.random.default_rng(12)
+    frames, truths = [], []
+    for i in range(15):
+        truth = pose_body(human, facing_camera(2.8, -0.6 + 0.08 * i))
+        truths.append(truth)
+        frames.append(render(human, truth, noise_m=0.005, rng=rng))
+    _, results = _track(human, load_settings(), frames, truths[0])
+    errors = [np.mean(list(joint_errors(human, r.limb2fixed, t).values())) for r, t in zip(results, truths)]
+    assert max(errors) < 0.04, errors
+    assert all(r.status == "tracking" for r in results)
+
+
+def test_result_records_timing_and_steps(human):
+    truth = pose_body(human, facing_camera(2.5))
+    ticks = itertools.count()
+    tracker = Tracker(human, load_settings(), clock=lambda: 0.001 * next(ticks))
+    r: FrameResult = tracker.track(5, measurements(render(human, truth)), init=truth)
+    assert set(r.timing.seconds) == {*STAGES, "total"}
+    assert all(v > 0 for v in r.timing.seconds.values())  # the injected clock is used
+    assert 1 <= r.icp_steps == len(r.steps) <= tracker.settings.icp.init_steps
+    assert all(set(s.seconds) == set(STEP_STAGES) for s in r.steps)
+    assert r.timing.n_after_body_box >= r.timing.n_after_downsampling > 0
+    assert list(r.joints_xyz) == list(human.joint_names) and set(r.limb2fixed) == set(human.limb_names)
+    assert r.stamp_ns == 5 and 0.0 <= r.inlier_ratio <= 1.0
+
+
+# --- joint behaviour ------------------------------------------------------------------------------
+
+
+def _two_limb_body(half_axes, weight=1.0):
+    doc = json.loads(shipped_body_path("arm-fig5").read_text())
+    doc["joints"][0]["half_axes_m"] = list(half_axes)
+    doc["joints"][0]["weight"] = weight
+    doc["limbs"][1]["bottom_radii_m"] = doc["limbs"][1]["top_radii_m"] = [0.06, 0.025]  # twist is observable
+    return body_from_json(doc, "two-limb")
+
+
+def _followed_rotation(body, rotvec, steps=80):
+    """How far the child follows data rotated by `rotvec` (anchor frame) about the joint: achieved / asked."""
+    rest = pose_body(body, np.eye(4))
+    posed = pose_body(body, np.eye(4), {"elbow": np.asarray(rotvec, float)})
+    pts = surface_points(body, {"upper_arm": rest["upper_arm"], "lower_arm": posed["lower_arm"]})
+    settings = load_settings(overrides={"icp.epsilon_m": 0.0, "icp.max_steps": steps, "icp.init_steps": steps,
+                                        "downsampling.factor": 1.0,
+                                        "downsampling.max_points_per_limb": 4000})  # fmt: skip
+    r = Tracker(body, settings).track(0, measurements(pts), init=rest)
+    rel = np.linalg.inv(r.limb2fixed["upper_arm"]) @ r.limb2fixed["lower_arm"]
+    rest_rel = np.linalg.inv(rest["upper_arm"]) @ rest["lower_arm"]
+    angle = Rotation.from_matrix(rel[:3, :3] @ rest_rel[:3, :3].T).magnitude()
+    return angle / np.linalg.norm(rotvec)
+
+
+# arm-fig5's joint anchor: x = the hinge axis (vertical), y = along the arm, z = the other bending axis
+AXES = {"hinge_axis": [0.3, 0, 0], "across": [0, 0, 0.3], "twist": [0, 0.3, 0]}
+
+
+def test_universal_lets_all_three_rotations_through():
+    body = _two_limb_body([0.0, 0.0])
+    for name, rv in AXES.items():
+        assert _followed_rotation(body, rv) > 0.9, name
+
+
+def test_hinge_resists_two_rotations_and_elliptic_all_three():
+    hinge = _two_limb_body([0.04, 0.0])
+    elliptic = _two_limb_body([0.05, 0.05])
+    free = {name: _followed_rotation(hinge, rv) for name, rv in AXES.items()}
+    assert free["hinge_axis"] > 0.9
+    assert free["across"] < 0.8 and free["twist"] < 0.8
+    stiff = {name: _followed_rotation(elliptic, rv) for name, rv in AXES.items()}
+    assert all(v < 0.85 for v in stiff.values()), stiff  # a universal joint follows all three fully (> 0.9)
+
+
+def test_stiffness_grows_with_weight():
+    follow = [_followed_rotation(_two_limb_body([0.04, 0.0], weight=w), AXES["across"]) for w in (0.5, 1.0, 2.0, 4.0)]
+    assert all(a > b for a, b in itertools.pairwise(follow)), follow
+
+
+# --- other bodies -------------------------------------------------------------------------------
+
+
+def test_fig5_end_follows_a_heavily_weighted_end_point():
+    """Paper Fig. 5: two cylinders, a cloud, and one heavily weighted measurement of the end point."""
+    body = load_body_model(shipped_body_path("arm-fig5"))
+    rest = pose_body(body, np.eye(4))
+    pts = surface_points(body, rest)
+    wanted_end = body.features_xyz(pose_body(body, np.eye(4), {"elbow": [0.35, 0, 0]}))["r_hand"]
+    settings = load_settings(overrides=CONVERGE)
+    plain = Tracker(body, settings).track(0, measurements(pts), init=rest)
+    with_end = Tracker(body, settings).track(
+        0,
+        measurements(
+            pts, labelled_xyz=wanted_end[None], labelled_limbs=("r_hand",), labelled_weights=np.array([300.0])
+        ),
+        init=rest,
+    )
+    end_plain = body.features_xyz(plain.limb2fixed)["r_hand"]
+    end_fused = body.features_xyz(with_end.limb2fixed)["r_hand"]
+    assert np.linalg.norm(end_plain - body.features_xyz(rest)["r_hand"]) < 0.005
+    assert np.linalg.norm(end_fused - wanted_end) < 0.3 * np.linalg.norm(end_plain - wanted_end)
+    # the same through a ray (a hand tracker in a camera at the origin): weight 20 from the settings
+    ray = wanted_end / np.linalg.norm(wanted_end)
+    m = measurements(pts, ray_origins_xyz=np.zeros((1, 3)), ray_directions_xyz=ray[None],
+                     ray_weights=np.array([np.nan]), ray_features=("skin",), ray_sizes_px=np.array([40.0]))  # fmt: skip
+    by_ray = Tracker(body, load_settings(overrides={**CONVERGE, "features.hand_weight": 300.0})).track(0, m, init=rest)
+    end_ray = body.features_xyz(by_ray.limb2fixed)["r_hand"]
+    off_ray = np.linalg.norm(np.cross(end_ray, ray))
+    assert off_ray < 0.3 * np.linalg.norm(np.cross(end_plain, ray))
+
+
+def test_arm_body_tracks():
+    body = load_body_model(shipped_body_path("arm-fig5"))
+    rng = np.random.default_rng(4)
+    truth = pose_body(body, np.eye(4), {"elbow": [0.5, 0, 0]})
+    _, results = _track(body, load_settings(overrides=CONVERGE), [surface_points(body, truth)] * 2,
+                        perturb(truth, rng, 0.03, 0.05))  # fmt: skip
+    assert max(joint_errors(body, results[-1].limb2fixed, truth).values()) < 0.01
+
+
+def test_body_with_a_box_tracks():
+    body = load_body_model(shipped_body_path("human-with-box"))
+    rng = np.random.default_rng(5)
+    truth = pose_body(body, facing_camera(2.5, 0.2, 0.2), {"neck": [0.1, 0.0, 0.2], "l_knee": [0.3, 0, 0]})
+    _, results = _track(body, load_settings(overrides=CONVERGE), [surface_points(body, truth)] * 2,
+                        perturb(truth, rng, 0.03, 0.05))  # fmt: skip
+    assert max(joint_errors(body, results[-1].limb2fixed, truth).values()) < 0.01
+    box_error = np.linalg.norm(results[-1].limb2fixed["box"][:3, 3] - truth["box"][:3, 3])
+    assert box_error < 0.01
+
+
+# --- start and loss -----------------------------------------------------------------------------
+
+
+def _scene(body, truth, rng, clutter=True):
+    """The person, a floor, and a cupboard-sized block of clutter to the side."""
+    person = render(body, truth, noise_m=0.005, rng=rng)
+    gx, gy = np.meshgrid(np.arange(1.0, 5.0, 0.05), np.arange(-2.0, 2.0, 0.05))
+    floor = np.column_stack([gx.ravel(), gy.ravel(), rng.normal(0, 0.003, gx.size)])
+    parts = [person, floor]
+    if clutter:
+        bx, bz = np.meshgrid(np.arange(-0.3, 0.3, 0.03), np.arange(0.0, 0.8, 0.03))
+        parts.append(np.column_stack([np.full(bx.size, 3.5), 1.6 + bx.ravel(), bz.ravel()]))
+    return np.concatenate(parts)
+
+
+def test_automatic_initialisation_finds_the_person(human):
+    rng = np.random.default_rng(21)
+    truth = pose_body(human, facing_camera(3.0, -0.4), random_rotvecs(human, rng, scale=0.3))
+    frames = [_scene(human, truth, rng) for _ in range(4)]
+    tracker = Tracker(human, load_settings())
+    results = [tracker.track(i, measurements(p)) for i, p in enumerate(frames)]
+    assert [r.status for r in results] == ["tracking"] * 4
+    assert np.mean(list(joint_errors(human, results[-1].limb2fixed, truth).values())) < 0.05
+
+
+def test_lost_when_the_person_vanishes_then_reinitialised_when_back(human):
+    rng = np.random.default_rng(22)
+    here = pose_body(human, facing_camera(2.5, -0.5))
+    there = pose_body(human, facing_camera(3.0, 0.9))  # a jump of 1.5 m
+    frames = [_scene(human, here, rng, clutter=False) for _ in range(3)]
+    floor_only = _scene(human, here, rng, clutter=False)[len(render(human, here)) :]
+    frames += [floor_only] * 4
+    frames += [_scene(human, there, rng, clutter=False) for _ in range(3)]
+    tracker = Tracker(human, load_settings())
+    statuses = [tracker.track(i, measurements(p)).status for i, p in enumerate(frames)]
+    lost_after = tracker.settings.loss.frames
+    assert statuses[:3] == ["tracking"] * 3
+    assert statuses[3 : 3 + lost_after - 1] == ["tracking"] * (lost_after - 1)  # a few bad frames are tolerated
+    assert statuses[3 + lost_after - 1 : 7] == ["lost"] * (4 - lost_after + 1)
+    assert statuses[7] == "reinitialised" and statuses[8:] == ["tracking"] * 2
+    final = tracker.track(10, measurements(_scene(human, there, rng, clutter=False)))
+    assert np.mean(list(joint_errors(human, final.limb2fixed, there).values())) < 0.06
+
+
+def test_init_overrides_the_start_and_empty_frames_do_not_crash(human):
+    truth = pose_body(human, facing_camera(2.5))
+    tracker = Tracker(human, load_settings())
+    r = tracker.track(0, measurements(np.zeros((0, 3))))
+    assert r.status == "lost" and r.icp_steps == 0 and set(r.joints_xyz) == set(human.joint_names)
+    r = tracker.track(1, measurements(render(human, truth)), init=truth)
+    assert r.status == "tracking"
+    assert max(joint_errors(human, r.limb2fixed, truth).values()) < 0.01
