@@ -8,21 +8,18 @@ so `voodoo --help` stays instant.
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
 import click
 
 from voodoo_cli import __version__
-from voodoo_cli.errors import EXIT_INTERNAL, VoodooError
+from voodoo_cli.errors import VoodooError
 
 __all__ = ["cli", "main"]
 
 CONTEXT_SETTINGS = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
-
-
-def _warn(message: str) -> None:
-    click.echo(f"voodoo: warning: {message}", err=True)
 
 
 @click.group(context_settings=CONTEXT_SETTINGS)
@@ -341,6 +338,7 @@ def main(argv: list[str] | None = None) -> int:
     """Console-script entry point: run the group, map errors to exit codes."""
     try:
         result = cli.main(args=argv, prog_name="voodoo", standalone_mode=False)
+        sys.stdout.flush()  # surface a closed pipe here, not at interpreter exit
     except VoodooError as error:
         click.echo(f"voodoo: error: {error}", err=True)
         return error.exit_code
@@ -356,6 +354,9 @@ def main(argv: list[str] | None = None) -> int:
         click.echo("voodoo: interrupted; completed outputs were kept, partial ones removed", err=True)
         return 130
     except BrokenPipeError:
+        # The reader (e.g. `| head`) went away: stop quietly, and point stdout at /dev/null so the
+        # interpreter's final flush does not fail again and turn the exit status into 1.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     return int(result or 0) if isinstance(result, int) else 0
 
@@ -363,4 +364,3 @@ def main(argv: list[str] | None = None) -> int:
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())
 
-_ = (Path, EXIT_INTERNAL, _warn)  # used by the command blocks

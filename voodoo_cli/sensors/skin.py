@@ -46,18 +46,23 @@ def _kernel(size_px: int) -> np.ndarray | None:
 
 
 def _depth_gate(mask: np.ndarray, depth_m: np.ndarray, gate: DepthGate) -> None:
-    """Clear (in place) skin pixels that are too far, at a depth jump, or (drop_unknown) without depth.
+    """Clear (in place) skin pixels that are too far, behind a depth jump, or (drop_unknown) without depth.
 
-    `depth_m` (h, w) float, already at the mask's size; NaN or <= 0 = unknown. Clearing the pixels
-    at a jump cuts a face off a skin-coloured wall behind it before the connected components.
+    `depth_m` (h, w) float, already at the mask's size; NaN or <= 0 = unknown. A pixel is cleared
+    when one of its 8 neighbours is nearer by more than `max_jump_m`: that cuts a skin-coloured wall
+    off a face in front of it, along the far side of the silhouette only, so that a thin near blob
+    (a hand seen edge-on, 3-5 working pixels wide) keeps its own pixels. 8 neighbours, not 4, so
+    that no diagonal step of the cut leaves the two 8-connected.
     """
     known = np.isfinite(depth_m) & (depth_m > 0)
     bad = known & (depth_m > gate.max_range_m)
     padded = np.pad(np.where(known, depth_m, np.nan), 1, constant_values=np.nan)
     h, w = depth_m.shape
     with np.errstate(invalid="ignore"):
-        for dv, du in ((0, 1), (1, 0), (0, -1), (-1, 0)):  # 4 shifted slices over the whole image
-            bad |= np.abs(padded[1 + dv : 1 + dv + h, 1 + du : 1 + du + w] - depth_m) > gate.max_jump_m
+        for dv in (-1, 0, 1):  # 8 shifted slices over the whole image
+            for du in (-1, 0, 1):
+                if dv or du:
+                    bad |= depth_m - padded[1 + dv : 1 + dv + h, 1 + du : 1 + du + w] > gate.max_jump_m
     if gate.drop_unknown:
         bad |= ~known
     mask[bad] = 0
