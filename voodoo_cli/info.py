@@ -35,6 +35,7 @@ class LogReport:
     frames_with_laser: int = 0
     problems: tuple[Problem, ...] = ()
     usable: bool = False
+    frames_with_keypoints: int = 0
 
     @property
     def failed(self) -> bool:
@@ -66,7 +67,7 @@ def report_log(path: str, *, quick: bool = False, **overrides: object) -> LogRep
     inventory = reader.inventory
     usable = any(sensor.role == "tof" for sensor in inventory.sensors)
     frames_read = None
-    with_color = with_laser = 0
+    with_color = with_laser = with_keypoints = 0
     if usable and not quick:
         frames_read = 0
         try:
@@ -74,14 +75,17 @@ def report_log(path: str, *, quick: bool = False, **overrides: object) -> LogRep
                 frames_read += 1
                 with_color += frame.color is not None
                 with_laser += bool(frame.lasers)
+                with_keypoints += bool(frame.keypoints)
         except VoodooError as error:
-            return LogReport(path, inventory, str(error), frames_read, with_color, with_laser, tuple(reader.problems))
+            return LogReport(path, inventory, str(error), frames_read, with_color, with_laser, tuple(reader.problems),
+                             frames_with_keypoints=with_keypoints)
         usable = frames_read > 0
-    return LogReport(path, inventory, None, frames_read, with_color, with_laser, tuple(reader.problems), usable)
+    return LogReport(path, inventory, None, frames_read, with_color, with_laser, tuple(reader.problems), usable,
+                     frames_with_keypoints=with_keypoints)
 
 
 def _utc(ns: int) -> str:
-    return dt.datetime.fromtimestamp(ns / 1e9, tz=dt.timezone.utc).strftime("%Y-%m-%d %H:%M:%S.%f")[:-4] + " UTC"
+    return dt.datetime.fromtimestamp(ns / 1e9, tz=dt.UTC).strftime("%Y-%m-%d %H:%M:%S.%f")[:-4] + " UTC"
 
 
 def _axis(up: tuple[float, float, float] | None) -> str:
@@ -126,7 +130,7 @@ def _text(report: LogReport) -> str:
         lines.append("  none usable")
     for sensor in inv.sensors:
         frame = f" [frame {sensor.frame_id}]" if sensor.frame_id else ""
-        lines.append(f"  {sensor.role:<8}{sensor.topic}: {sensor.detail}{frame}")
+        lines.append(f"  {sensor.role + ' ':<8}{sensor.topic}: {sensor.detail}{frame}")
         if sensor.alternatives:
             lines.append(f"  {'':<8}not used (one source per sensor): {', '.join(sensor.alternatives)}")
     for note in inv.notes:
@@ -141,8 +145,10 @@ def _text(report: LogReport) -> str:
         reason = f" ({fixed_note.split(': ', 1)[1]})" if fixed_note and ": " in fixed_note else ""
         lines.append(f"fixed      {inv.fixed_frame}{reason}; up {_axis(inv.up_fixed)}")
     if report.frames_read is not None:
+        keypoints = (f", {report.frames_with_keypoints} with keypoints"
+                     if any(s.role == "keypoints" for s in inv.sensors) else "")
         lines.append(f"frames     {report.frames_read} read: {report.frames_with_color} with colour, "
-                     f"{report.frames_with_laser} with laser")
+                     f"{report.frames_with_laser} with laser{keypoints}")
     if report.error:
         lines.append(f"error      {report.error}")
     if report.problems:
@@ -170,7 +176,8 @@ def _json(report: LogReport) -> dict:
             "up_fixed": None if inv.up_fixed is None else list(inv.up_fixed), "notes": list(inv.notes),
         })
     data["frames"] = None if report.frames_read is None else {
-        "read": report.frames_read, "with_color": report.frames_with_color, "with_laser": report.frames_with_laser}
+        "read": report.frames_read, "with_color": report.frames_with_color, "with_laser": report.frames_with_laser,
+        "with_keypoints": report.frames_with_keypoints}
     data["problems"] = [{"severity": p.severity, "message": p.message} for p in report.problems]
     return data
 

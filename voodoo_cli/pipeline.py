@@ -229,6 +229,11 @@ def _track_resolved(
     if progress is not None and hasattr(progress, "log_started"):
         progress.log_started(str(log), total)
 
+    calibration = None
+    if options.calibrate:
+        run, calibration, more = _calibrate(log, run, start_ns, end_ns, fused, clock)
+        warnings.extend(more)
+
     stopped: list[InputError] = []
     outputs: LogOutputs | None = None
     with contextlib.ExitStack() as stack:
@@ -242,7 +247,7 @@ def _track_resolved(
                     warnings.append(
                         f"{log}: --init pose is in frame {run.init.frame_id!r}, the log's fixed frame is {fixed!r}"
                     )
-                header = run_header(run, log, fixed, sensors_used, sha)
+                header = run_header(run, log, fixed, sensors_used, sha, calibration)
                 outputs = stack.enter_context(LogOutputs(paths, header))
                 tracker = _make_tracker(run.body, run.tracker_settings, frame.up_fixed, clock)
             t0 = clock()
@@ -280,6 +285,47 @@ def _track_resolved(
         outputs=tuple(str(p) for p in paths.all()),
         warnings=tuple(dict.fromkeys(warnings)),
     )
+
+
+def _calibrate(
+    log: Path, run: ResolvedRun, start_ns: int | None, end_ns: int | None, fused: frozenset[str],
+    clock: Callable[[], float],
+) -> tuple[ResolvedRun, dict[str, Any] | None, list[str]]:  # fmt: skip
+    """`--calibrate` (docs/calibration.md): read the calibration window (the first `window_s` seconds of the
+    frames to track), fit the limb sizes to it, and return the run with the calibrated body and tracker
+    settings, the header's `calibration` report, and warnings. The log is read again for the tracking."""
+    from dataclasses import replace
+
+    from voodoo_cli.model import BodyModel
+    from voodoo_cli.pipeline_config import to_jsonable
+    from voodoo_cli.tracking.calibrate import CalibrationFrame, calibrate
+
+    if not isinstance(run.body, BodyModel):
+        return run, None, [f"{log}: --calibrate needs a voodoo body model; tracking with the body model's sizes"]
+    settings = run.calibration_settings
+    window: list[CalibrationFrame] = []
+    reader = _open_log(log, run.options, start_ns, end_ns)
+    try:
+        for frame in _frames_safely(reader, []):  # a damaged log is reported by the tracking pass
+            if window and frame.stamp_ns - window[0].stamp_ns > settings.window_s * 1e9:
+                break
+            init = run.init.limb2fixed if (run.init is not None and not window) else None
+            measurements = _build_measurements(frame, run.sensor_settings, fused)
+            window.append(CalibrationFrame(frame.index, frame.stamp_ns, measurements, frame.up_fixed, init))
+    finally:
+        if hasattr(reader, "close"):
+            reader.close()
+    result = calibrate(
+        window, run.body, run.tracker_settings, settings, lambda body, s, up: _make_tracker(body, s, up, clock)
+    )
+    calibrated = replace(
+        run,
+        body=result.body,
+        body_json=to_jsonable(result.body.to_json()),
+        tracker_settings=result.tracker_settings,
+        tracker_json=to_jsonable(result.tracker_settings),
+    )
+    return calibrated, result.report, [f"{log}: {w}" for w in result.warnings]
 
 
 def _window_text(options: TrackOptions) -> str:

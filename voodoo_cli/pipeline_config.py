@@ -12,12 +12,12 @@ from __future__ import annotations
 
 import hashlib
 import json
+import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import tomllib
 
 from voodoo_cli import __version__
 from voodoo_cli.errors import ConfigError, InputError
@@ -37,7 +37,7 @@ __all__ = [
 ]
 
 ALL_SENSORS = ("tof", "camera", "laser")  # the default selection and the header's sensor roles
-CONFIG_SECTIONS = ("tracker", "sensors")
+CONFIG_SECTIONS = ("tracker", "sensors", "calibration")
 
 
 @dataclass(frozen=True)
@@ -49,7 +49,8 @@ class TrackOptions:
     selection to fuse (names of `voodoo_cli.sensors.parse_sensor_selection`; None: every sensor the
     log has, absent ones skipped silently). `init` is `--init POSES_FILE[:FRAME]` as given.
     `start_s`/`end_s` are seconds from the log's first message. `calibrate` asks for shape
-    calibration (a later issue: carried into the run, not yet acted on). `jobs` > 1 runs logs in a
+    calibration (docs/calibration.md: the limb sizes fitted to the person in the log's first seconds,
+    then the log tracked with them; settings in the config section "calibration"). `jobs` > 1 runs logs in a
     local process pool; `scheduler` (a Dask distributed address) runs them on a cluster instead.
     """
 
@@ -94,6 +95,8 @@ class ResolvedRun:
     sensor_json: dict[str, Any]
     init: InitPose | None = None
     warnings: tuple[str, ...] = field(default=())
+    calibration_settings: Any = None  # voodoo_cli.tracking.calibrate CalibrationSettings
+    calibration_json: dict[str, Any] | None = None
 
     def run_fingerprint(self) -> dict[str, Any]:
         """Everything that changes a log's outputs, except the log itself (JSON-able)."""
@@ -110,6 +113,8 @@ class ResolvedRun:
             "window_s": [o.start_s, o.end_s],
             "init": None if self.init is None else {"path": self.init.path, "frame": self.init.frame},
             "calibrate": o.calibrate,
+            # only with --calibrate, so that the fingerprints of runs without it stay as they were
+            **({"calibration_settings": self.calibration_json} if o.calibrate else {}),
         }
 
     def settings_sha256(self, log_identity: dict[str, Any]) -> str:
@@ -281,6 +286,7 @@ def resolve(options: TrackOptions) -> ResolvedRun:
     from voodoo_cli.model import load_body_model
     from voodoo_cli.sensors import load_sensor_settings
     from voodoo_cli.tracking import load_settings
+    from voodoo_cli.tracking.calibrate import load_calibration_settings
 
     sections = _section_overrides(options)
     body = load_body_model(options.body)
@@ -293,9 +299,14 @@ def resolve(options: TrackOptions) -> ResolvedRun:
         sensor_settings = load_sensor_settings(None, overrides=sections["sensors"] or None)
     except ConfigError as error:
         raise _prefix(error, options, "sensors") from None
-    warnings = []
-    if options.calibrate:
-        warnings.append("--calibrate: shape calibration is not implemented yet; tracking with the body model's sizes")
+    try:
+        calibration_settings = load_calibration_settings(sections["calibration"] or None)
+    except ConfigError as error:
+        raise _prefix(error, options, "calibration") from None
+    if sections["calibration"] and not options.calibrate:
+        warnings = ["calibration settings are given but --calibrate is not: they are not used"]
+    else:
+        warnings = []
     init = None if options.init is None else _load_init(options.init, _limb_names(body, body_json))
     return ResolvedRun(
         options=options,
@@ -307,4 +318,6 @@ def resolve(options: TrackOptions) -> ResolvedRun:
         sensor_json=to_jsonable(sensor_settings),
         init=init,
         warnings=tuple(warnings),
+        calibration_settings=calibration_settings,
+        calibration_json=to_jsonable(calibration_settings),
     )

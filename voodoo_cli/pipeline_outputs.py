@@ -133,10 +133,17 @@ class LogOutputs:
 
 
 def run_header(
-    run: ResolvedRun, log: Path, fixed_frame: str, sensors_used: dict[str, str | None], sha: str
+    run: ResolvedRun,
+    log: Path,
+    fixed_frame: str,
+    sensors_used: dict[str, str | None],
+    sha: str,
+    calibration: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The poses header (docs/contracts.md) of `log` tracked in `fixed_frame` with the sensors' topics
-    `sensors_used`, plus `sensor_settings` and `run` (carrying the fingerprint `sha`)."""
+    `sensors_used`, plus `sensor_settings` and `run` (carrying the fingerprint `sha`). `run` holds the
+    body and tracker settings actually used (the calibrated ones under `--calibrate`); `calibration` is
+    the shape calibration's report (`voodoo_cli.tracking.calibrate`), None without `--calibrate`."""
     from voodoo_cli.outputs.poses import make_header
 
     body = run.body
@@ -148,7 +155,7 @@ def run_header(
         tracker_settings=run.tracker_json,
         joint_names=joint_names,
         sensors=sensors_used,
-        calibration=None,
+        calibration=calibration,
     )
     o = run.options
     # Extra keys beyond docs/contracts.md (the header schema allows them): the sensor settings used and

@@ -102,8 +102,8 @@ def _limb(name, parent, radii, length, limb2body):
     }
 
 
-def _joint(name, parent, child, half_axes, anchor2body, rest, weight=1.0):
-    return {
+def _joint(name, parent, child, half_axes, anchor2body, rest, weight=1.0, flexion=None):
+    out = {
         "name": name,
         "parent_limb": parent,
         "child_limb": child,
@@ -112,6 +112,15 @@ def _joint(name, parent, child, half_axes, anchor2body, rest, weight=1.0):
         "parent_anchor": pose_to_json(invert(rest[parent]) @ anchor2body),
         "child_anchor": pose_to_json(invert(rest[child]) @ anchor2body),
     }
+    if flexion is not None:
+        out["flexion_range_rad"] = [float(v) for v in flexion]
+    return out
+
+
+# knee range about the lateral anchor axis, from the straight rest pose: the shank bends backwards (positive),
+# a few degrees of hyperextension allowed. (An elbow range, forearm forwards only, made bowing worse on the
+# simulator's logs: 63 -> 109 mm, so elbows stay free.)
+KNEE_RANGE = (-0.05, 2.6)
 
 
 def _pt(limb, xyz):
@@ -175,6 +184,7 @@ def default_human(s: dict[str, float], forearms_forward: bool = False) -> dict:
                 [0.05, 0],
                 make_transform(ROT_LATERAL, kn),
                 rest,
+                flexion=KNEE_RANGE,
             ),
         ]
     wrist_on_arm = s["elbow_z"] - s["wrist_z"]

@@ -10,6 +10,9 @@ Attachment windows (stamps, not log times):
 - colour: the nearest colour image within one colour period (estimated from the channel's count
   and the log's duration) of the depth stamp; none if no image is that close.
 - laser: every scan within half a depth-frame period of the depth stamp (DESIGN.md).
+- keypoints (recorded 2D detections): per keypoint channel, the nearest message within one period of
+  that channel (a detector may run slower than its camera) of the depth stamp; its keypoints get the
+  channel's calibration and the camera pose at the message's own stamp.
 Everything is transformed into the fixed frame with the TF tree at each observation's own stamp.
 """
 
@@ -26,19 +29,21 @@ import numpy as np
 from voodoo_cli.ingest.channels import ReadPlan, SourcePlan
 from voodoo_cli.ingest.decoders import CLOUD, COMPRESSED_IMAGE, MessageDecoder
 from voodoo_cli.ingest.images import decode_color, decode_compressed, depth_image_points
+from voodoo_cli.ingest.keypoints import keypoints_in_fixed
 from voodoo_cli.ingest.laser import scan_points
 from voodoo_cli.ingest.messages import CalibrationMessage, DecodeProblem, TransformsMessage
 from voodoo_cli.ingest.pointcloud import cloud_points
 from voodoo_cli.ingest.problems import ProblemSink
 from voodoo_cli.ingest.source import McapSource
 from voodoo_cli.ingest.tf import TfTree
-from voodoo_cli.ingest.types import ColorObservation, DepthObservation, Frame, LaserObservation
+from voodoo_cli.ingest.types import ColorObservation, DepthObservation, Frame, Keypoint2D, LaserObservation
 
 __all__ = ["MAX_PENDING_FRAMES", "assemble_frames", "read_window"]
 
 MAX_PENDING_FRAMES = 32
 MAX_BUFFERED_COLOR = 64
 MAX_BUFFERED_SCANS = 512
+MAX_BUFFERED_KEYPOINTS = 256
 _LATENESS_NS = 2_000_000_000  # how long (log time) a depth message waits for a silent channel
 _EXTRAPOLATION_WARN_NS = 500_000_000
 _MIN_COLOR_WINDOW_NS = 20_000_000
@@ -69,13 +74,15 @@ class _State:
     pending: list[_Pending] = field(default_factory=list)
     colors: deque[_Timed] = field(default_factory=deque)
     scans: dict[str, deque[_Timed]] = field(default_factory=dict)
+    keypoints: dict[str, deque[_Timed]] = field(default_factory=dict)
     warned_frames: set[tuple[str, str]] = field(default_factory=set)
     last_depth_stamp: int | None = None
 
 
 def read_window(plan: ReadPlan, start_ns: int | None, end_ns: int | None) -> tuple[int | None, int | None]:
     """Log-time bounds to read for frames stamped in [start_ns, end_ns]: the windows plus lateness."""
-    margin = plan.color_period_ns + plan.depth_period_ns + 2 * _LATENESS_NS
+    keypoint_period = max((p.period_ns for p in plan.keypoints), default=0)
+    margin = max(plan.color_period_ns, keypoint_period) + plan.depth_period_ns + 2 * _LATENESS_NS
     return (None if start_ns is None else start_ns - margin, None if end_ns is None else end_ns + margin)
 
 
@@ -89,7 +96,9 @@ class _Assembler:
         self.start_ns, self.end_ns = start_ns, end_ns
         self.color_window = max(plan.color_period_ns, _MIN_COLOR_WINDOW_NS)
         self.laser_window = plan.depth_period_ns // 2
-        self.max_wait = max(self.color_window, self.laser_window) + _LATENESS_NS
+        self.keypoint_plans = {p.topic: p for p in plan.keypoints}
+        self.keypoint_windows = {p.topic: max(p.period_ns, _MIN_COLOR_WINDOW_NS) for p in plan.keypoints}
+        self.max_wait = max(self.color_window, self.laser_window, *self.keypoint_windows.values()) + _LATENESS_NS
         self.decoder = MessageDecoder()
         tree = TfTree()
         for sample in plan.static_transforms:
@@ -99,7 +108,8 @@ class _Assembler:
         self.state = _State(tree)
         self.numbers: dict[str, int] = {}
         self.index = 0
-        calib_topics = {p.calibration_topic for p in (plan.depth, plan.color) if p is not None and p.calibration_topic}
+        calib_topics = {p.calibration_topic for p in (plan.depth, plan.color, *plan.keypoints)
+                        if p is not None and p.calibration_topic}
         self.calib_topics = calib_topics
         self.laser_topics = {p.topic: p for p in plan.lasers}
         self.tf_topics = set(plan.tf_dynamic_topics)
@@ -126,7 +136,8 @@ class _Assembler:
         return matrix
 
     def _topics(self) -> list[str]:
-        topics = {self.depth.topic, *self.laser_topics, *self.tf_topics, *self.static_tf_topics, *self.calib_topics}
+        topics = {self.depth.topic, *self.laser_topics, *self.tf_topics, *self.static_tf_topics, *self.calib_topics,
+                  *self.keypoint_plans}
         if self.plan.color is not None:
             topics.add(self.plan.color.topic)
         return sorted(topics)
@@ -172,6 +183,11 @@ class _Assembler:
             scans.append(_Timed(stamp, number, msg))
             if len(scans) > MAX_BUFFERED_SCANS:
                 scans.popleft()
+        elif topic in self.keypoint_plans:
+            buffer = state.keypoints.setdefault(topic, deque())
+            buffer.append(_Timed(stamp, number, msg))
+            if len(buffer) > MAX_BUFFERED_KEYPOINTS:
+                buffer.popleft()
 
     # --- readiness and emission ---
     def _ready(self, item: _Pending, now_log_ns: int | None) -> bool:
@@ -183,6 +199,8 @@ class _Assembler:
         if self.plan.color is not None and water.get(self.plan.color.topic, -1) < item.stamp_ns + self.color_window:
             return False
         if any(water.get(topic, -1) < item.stamp_ns + self.laser_window for topic in self.laser_topics):
+            return False
+        if any(water.get(topic, -1) < item.stamp_ns + window for topic, window in self.keypoint_windows.items()):
             return False
         if self.tf_topics and max(water.get(topic, -1) for topic in self.tf_topics) < item.stamp_ns + self.laser_window:
             return False
@@ -206,6 +224,10 @@ class _Assembler:
         for scans in state.scans.values():
             while scans and scans[0].stamp_ns < reference - self.laser_window:
                 scans.popleft()
+        for topic, buffer in state.keypoints.items():
+            window = self.keypoint_windows[topic]
+            while buffer and buffer[0].stamp_ns < reference - window:
+                buffer.popleft()
         state.tree.prune_before(reference - self.max_wait)
 
     def _prune_idle(self) -> None:
@@ -224,13 +246,20 @@ class _Assembler:
                 reference = newest if state.last_depth_stamp is None else min(newest, state.last_depth_stamp)
                 while scans and scans[0].stamp_ns < reference - self.laser_window:
                     scans.popleft()
+        for topic, buffer in state.keypoints.items():
+            if buffer:
+                newest = buffer[-1].stamp_ns
+                reference = newest if state.last_depth_stamp is None else min(newest, state.last_depth_stamp)
+                while buffer and buffer[0].stamp_ns < reference - self.keypoint_windows[topic]:
+                    buffer.popleft()
 
     def _frame(self, item: _Pending) -> Frame | None:
         depth = self._depth(item)
         if depth is None:
             return None
         frame = Frame(index=self.index, stamp_ns=item.stamp_ns, fixed_frame=self.fixed, depth=depth,
-                      color=self._color(item.stamp_ns), lasers=self._lasers(item.stamp_ns), up_fixed=self.plan.up_fixed)
+                      color=self._color(item.stamp_ns), lasers=self._lasers(item.stamp_ns),
+                      keypoints=self._keypoints(item.stamp_ns), up_fixed=self.plan.up_fixed)
         self.index += 1
         return frame
 
@@ -305,6 +334,29 @@ class _Assembler:
                 points = scan_points(msg) @ laser2fixed[:3, :3].T + laser2fixed[:3, 3]
                 observations.append(LaserObservation(plan.sensor_id, frame_id, timed.stamp_ns, points, laser2fixed))
         return tuple(sorted(observations, key=lambda obs: (obs.stamp_ns, obs.sensor_id)))
+
+    def _keypoints(self, stamp_ns: int) -> tuple[Keypoint2D, ...]:
+        """The keypoints of the nearest message of each keypoint channel within its window."""
+        found: list[Keypoint2D] = []
+        for topic, plan in self.keypoint_plans.items():
+            buffer = self.state.keypoints.get(topic)
+            if not buffer:
+                continue
+            nearest = min(buffer, key=lambda timed: abs(timed.stamp_ns - stamp_ns))
+            if abs(nearest.stamp_ns - stamp_ns) > self.keypoint_windows[topic] or not nearest.msg.keypoints:
+                continue
+            calib = self.state.calibration.get(plan.calibration_topic or "")
+            if calib is None:
+                where = self._where(topic, nearest.number, nearest.stamp_ns)
+                self.sink.warn(topic, f"{where}: no calibration received yet on {plan.calibration_topic}; "
+                               "keypoints not attached")
+                continue
+            frame_id = nearest.msg.frame_id or plan.frame_id
+            camera2fixed = self._to_fixed(frame_id, nearest.stamp_ns, topic)
+            if camera2fixed is None:
+                continue
+            found.extend(keypoints_in_fixed(nearest.msg, plan.sensor_id, calib.intrinsics, camera2fixed))
+        return tuple(found)
 
     def run(self) -> Iterator[Frame]:
         low, high = read_window(self.plan, self.start_ns, self.end_ns)

@@ -10,6 +10,10 @@ message (an image's encoding tells a depth image from a colour image). Then, per
   no decoding cost), then compressed jpeg/png, then mono8; ties to more messages.
 - `laser`: one source per laser frame id (two lasers on a robot are two sensors: `laser`,
   `laser_2`, ...); the same frame twice keeps the channel with more messages.
+- `keypoints` (recorded 2D keypoints: vision_msgs Detection2DArray, foxglove.ImageAnnotations,
+  voodoo.Keypoints2D): every channel with a calibration, ids `keypoints`, `keypoints_2`, ...; the
+  calibration with the message's frame id first (the frame id names the camera), else the one in
+  the channel's namespace (ImageAnnotations have no frame id).
 - A calibration belongs to an image channel when it sits in the image's namespace
   (`/cam/camera_info` for `/cam/image_raw`) or carries the same frame id (a depth image registered
   to the colour camera shares its calibration), preferring the namespace, then the frame id.
@@ -34,6 +38,7 @@ from voodoo_cli.ingest.decoders import (
     CLOUD,
     COMPRESSED_IMAGE,
     IMAGE,
+    KEYPOINTS,
     SCAN,
     TRANSFORMS,
     TRUTH,
@@ -94,6 +99,7 @@ class SourcePlan:
     kind: str
     frame_id: str
     calibration_topic: str | None = None
+    period_ns: int = 0  # median stamp spacing (keypoint channels: their attachment window)
 
 
 @dataclass(frozen=True)
@@ -114,6 +120,7 @@ class ReadPlan:
     depth_period_ns: int
     color_period_ns: int
     no_depth_reason: str = ""
+    keypoints: tuple[SourcePlan, ...] = ()  # recorded 2D keypoints, one source per channel
 
 
 def parse_up(text: str) -> tuple[float, float, float]:
@@ -198,6 +205,26 @@ def _calibration_for(image: ChannelFacts, calibrations: list[ChannelFacts]) -> C
     return best
 
 
+def _keypoint_calibration(facts: ChannelFacts, calibrations: list[ChannelFacts]) -> ChannelFacts | None:
+    """The calibration of a keypoint channel: same frame id first (the detector's header names its camera),
+    then the channel's namespace (`/cam/calibration` for `/cam/annotations`), then the closer topic."""
+    best, best_key = None, None
+    parts = facts.topic.strip("/").split("/")
+    for calib in calibrations:
+        namespace = posixpath.dirname(calib.topic.rstrip("/")).rstrip("/")
+        in_namespace = facts.topic.startswith(namespace + "/")
+        same_frame = bool(facts.frame_id) and calib.frame_id == facts.frame_id
+        if not (in_namespace or same_frame):
+            continue
+        calib_parts = calib.topic.strip("/").split("/")
+        common = next((i for i, (a, b) in enumerate(zip(parts, calib_parts)) if a != b), min(len(parts),
+                                                                                            len(calib_parts)))
+        key = (same_frame, in_namespace, common, calib.count, calib.topic)
+        if best_key is None or key > best_key:
+            best, best_key = calib, key
+    return best
+
+
 def _describe(facts: ChannelFacts, calib: ChannelFacts | None) -> str:
     if facts.kind == CLOUD:
         if facts.height > 1:
@@ -210,6 +237,8 @@ def _describe(facts: ChannelFacts, calib: ChannelFacts | None) -> str:
         text = f"compressed {compressed_format(facts.encoding) or facts.encoding}"
     elif facts.kind == SCAN:
         return "laser scan"
+    elif facts.kind == KEYPOINTS:
+        text = f"2D keypoints ({facts.schema_name.rsplit('/', 1)[-1].rsplit('.', 1)[-1]})"
     else:
         return facts.kind or ""
     return text + (f", calibration {calib.topic}" if calib is not None else ", no calibration")
@@ -329,6 +358,18 @@ def build_plan(source: McapSource, sink: ProblemSink, *, tof_topic: str | None =
             by_frame.setdefault(f.frame_id, f)
         lasers = sorted(by_frame.values(), key=lambda f: f.topic)
 
+    # --- recorded 2D keypoints: every channel whose camera has a calibration ---
+    keypoint_facts = []
+    calib_of_keypoints: dict[str, ChannelFacts] = {}
+    for f in sorted((f for f in all_facts if f.usable and f.kind == KEYPOINTS), key=lambda f: f.topic):
+        calib = _keypoint_calibration(f, calibrations)
+        if calib is None:
+            notes.append(f"keypoints on {f.topic} have no calibration channel (CameraInfo / CameraCalibration with "
+                         f"frame id {f.frame_id!r} or in its namespace): not used")
+            continue
+        keypoint_facts.append(f)
+        calib_of_keypoints[f.topic] = calib
+
     # --- TF ---
     tf_topics = [f for f in all_facts if f.kind == TRANSFORMS and f.count > 0]
     static_topics = tuple(f.topic for f in tf_topics if _is_static_topic(f.topic))
@@ -418,6 +459,16 @@ def build_plan(source: McapSource, sink: ProblemSink, *, tof_topic: str | None =
         others = tuple(f.topic for f in scans if f.frame_id == laser.frame_id and f.topic != laser.topic)
         sensors.append(SensorSource(sensor_id, laser.topic, laser.schema_name, laser.frame_id or None, others,
                                     _describe(laser, None)))
+    keypoint_plans = []
+    for number, f in enumerate(keypoint_facts):
+        calib = calib_of_keypoints[f.topic]
+        sensor_id = "keypoints" if number == 0 else f"keypoints_{number + 1}"
+        period = _period_from_stamps(source, f.topic, decoder, sink,
+                                     _period_ns(f.count, _span_ns(source, f.topic), _DEFAULT_COLOR_PERIOD_NS))
+        keypoint_plans.append(SourcePlan(sensor_id, f.topic, KEYPOINTS, f.frame_id or calib.frame_id, calib.topic,
+                                         period))
+        sensors.append(SensorSource("keypoints", f.topic, f.schema_name, (f.frame_id or calib.frame_id) or None, (),
+                                    _describe(f, calib), calib.topic))
     if truth is not None:
         sensors.append(SensorSource("truth", truth.topic, truth.schema_name, None, (), "ground truth joints"))
     if depth_plan is not None and fixed is not None and depth_plan.frame_id and not tree.knows(depth_plan.frame_id) \
@@ -451,7 +502,7 @@ def build_plan(source: McapSource, sink: ProblemSink, *, tof_topic: str | None =
         static_transforms=tuple(static_samples), seed_transforms=tuple(seed_samples),
         fixed_frame=fixed, up_fixed=up_fixed,
         depth_period_ns=depth_period, color_period_ns=color_period,
-        no_depth_reason=no_depth_reason,
+        no_depth_reason=no_depth_reason, keypoints=tuple(keypoint_plans),
     )
 
 

@@ -17,6 +17,14 @@ from typing import Any
 
 import numpy as np
 
+from voodoo_cli.ingest.keypoints import (
+    KEYPOINTS_SCHEMA,
+    UNLABELLED,
+    DetectedKeypoint,
+    KeypointsMessage,
+    labels_from_texts,
+    normalise_label,
+)
 from voodoo_cli.ingest.messages import (
     CalibrationMessage,
     CloudMessage,
@@ -36,6 +44,7 @@ __all__ = [
     "COMPRESSED_IMAGE",
     "DECODERS",
     "IMAGE",
+    "KEYPOINTS",
     "SCAN",
     "TRANSFORMS",
     "TRUTH",
@@ -54,6 +63,7 @@ CALIBRATION = "calibration"
 SCAN = "scan"
 TRANSFORMS = "transforms"
 TRUTH = "truth"
+KEYPOINTS = "keypoints"
 
 TRUTH_SCHEMA = "voodoo.GroundTruth"
 
@@ -95,7 +105,7 @@ def _rfc3339_ns(text: str) -> int:
 
     body, _, zone = text.rstrip("Z").partition("+")
     seconds_part, _, fraction = body.partition(".")
-    base = dt.datetime.fromisoformat(seconds_part).replace(tzinfo=dt.timezone.utc)
+    base = dt.datetime.fromisoformat(seconds_part).replace(tzinfo=dt.UTC)
     if zone:
         raise DecodeProblem(f"timestamp {text!r} is not in UTC")
     return int(base.timestamp()) * 1_000_000_000 + int((fraction + "000000000")[:9])
@@ -305,6 +315,100 @@ def _truth(msg: Any, log_time_ns: int) -> TruthFrame:
     return TruthFrame(stamp, str(_get(msg, "frame_id", default="")), joints_xyz)
 
 
+def _finite_keypoints(keypoints: list[DetectedKeypoint]) -> tuple[DetectedKeypoint, ...]:
+    """Keypoints with a finite position and confidence (a detector's NaN means "not found")."""
+    return tuple(k for k in keypoints if np.all(np.isfinite([k.u, k.v, k.confidence])))
+
+
+def _hypothesis(result: Any) -> tuple[float, str]:
+    """(score, class) of a vision_msgs ObjectHypothesisWithPose: `hypothesis.{score, class_id}` (vision_msgs
+    >= 3), or `score` and `id` on the result itself (older; ROS 1 `id` is an integer)."""
+    hypothesis = _get(result, "hypothesis", default=result)
+    label = _get(hypothesis, "class_id", "id", default="")
+    return float(_get(hypothesis, "score", default=0.0)), str(label)
+
+
+def _ros_detections(msg: Any, log_time_ns: int) -> KeypointsMessage:
+    """vision_msgs/Detection2DArray: one keypoint per detection at its box centre, labelled with its best
+    hypothesis (its score is the confidence; a detection without hypotheses is unlabelled, confidence 1)."""
+    stamp, frame = _ros_header(msg, log_time_ns)
+    keypoints = []
+    for detection in _get(msg, "detections", default=[]) or []:
+        if not frame:
+            frame = str(_get(_get(detection, "header", default={}), "frame_id", default=""))
+        center = _get(_get(detection, "bbox"), "center")
+        # vision_msgs >= 4: center is a vision_msgs/Pose2D with a Point2D `position`; older: geometry_msgs/Pose2D.
+        position = _get(center, "position", default=center)
+        results = [_hypothesis(r) for r in _get(detection, "results", default=[]) or []]
+        score, label = max(results, key=lambda r: r[0]) if results else (1.0, "")
+        keypoints.append(DetectedKeypoint(normalise_label(label), float(_get(position, "x")),
+                                          float(_get(position, "y")), score))
+    return KeypointsMessage(stamp, frame.lstrip("/"), _finite_keypoints(keypoints))
+
+
+def _metadata(annotation: Any) -> dict[str, str]:
+    """foxglove KeyValuePair list (or a JSON object) -> dict."""
+    items = _get(annotation, "metadata", default=None) or []
+    if isinstance(items, dict):
+        return {str(k): str(v) for k, v in items.items()}
+    return {str(_get(kv, "key", default="")): str(_get(kv, "value", default="")) for kv in items}
+
+
+def _confidence(meta: dict[str, str]) -> float:
+    text = meta.get("confidence") or meta.get("score")
+    try:
+        return 1.0 if text is None else float(text)
+    except ValueError:
+        return 1.0
+
+
+def _is_points_type(value: Any) -> bool:
+    """foxglove.PointsAnnotation.Type POINTS (1; the JSON mapping may spell it "POINTS")."""
+    if isinstance(value, str):
+        return value.strip().upper() in ("POINTS", "1")
+    return int(value or 0) == 1
+
+
+def _uv(point: Any) -> tuple[float, float]:
+    return float(_get(point, "x", default=np.nan)), float(_get(point, "y", default=np.nan))
+
+
+def _foxglove_annotations(msg: Any, log_time_ns: int) -> KeypointsMessage:
+    """foxglove.ImageAnnotations: every point of every POINTS annotation is a keypoint. Its label is the
+    annotation's metadata `label` (or `class`, `class_id`, `name`), else the nearest TextAnnotation within
+    TEXT_LABEL_RADIUS_PX, else UNLABELLED; its confidence the metadata `confidence`/`score`, else 1.
+    ImageAnnotations carry no frame id: the channel's calibration names the camera. Foxglove puts the origin
+    at the top-left corner of the top-left pixel, voodoo (like ROS CameraInfo and OpenCV) at its centre:
+    u = x - 0.5, v = y - 0.5."""
+    stamp = _time_ns(_get(msg, "timestamp", default=None))
+    annotations = [a for a in _get(msg, "points", default=[]) or [] if _is_points_type(_get(a, "type", default=0))]
+    if stamp <= 0:  # no message timestamp: the annotations' own, else the log time
+        stamps = [_time_ns(_get(a, "timestamp", default=None)) for a in annotations]
+        stamp = next((s for s in stamps if s > 0), log_time_ns)
+    texts = list(_get(msg, "texts", default=[]) or [])
+    texts_uv = np.array([_uv(_get(t, "position", default={})) for t in texts], dtype=np.float64).reshape(-1, 2)
+    strings = [str(_get(t, "text", default="")) for t in texts]
+    keypoints: list[DetectedKeypoint] = []
+    for annotation in annotations:
+        meta = _metadata(annotation)
+        uv = np.array([_uv(p) for p in _get(annotation, "points", default=[]) or []], dtype=np.float64).reshape(-1, 2)
+        named = next((meta[key] for key in ("label", "class", "class_id", "name") if meta.get(key)), None)
+        labels = [normalise_label(named)] * len(uv) if named else labels_from_texts(uv, texts_uv, strings)
+        confidence = _confidence(meta)
+        keypoints.extend(DetectedKeypoint(label, u - 0.5, v - 0.5, confidence)
+                         for label, (u, v) in zip(labels, uv.tolist()))
+    return KeypointsMessage(stamp, "", _finite_keypoints(keypoints))
+
+
+def _voodoo_keypoints(msg: Any, log_time_ns: int) -> KeypointsMessage:
+    """voodoo.Keypoints2D (schemas/keypoints-2d.schema.json)."""
+    keypoints = [DetectedKeypoint(normalise_label(_get(k, "label", default="") or UNLABELLED), float(_get(k, "u")),
+                                  float(_get(k, "v")), float(_get(k, "confidence", default=1.0)))
+                 for k in _get(msg, "keypoints")]
+    stamp = int(_get(msg, "timestamp_ns", default=0) or log_time_ns)
+    return KeypointsMessage(stamp, str(_get(msg, "frame_id", default="")).lstrip("/"), _finite_keypoints(keypoints))
+
+
 Normaliser = Callable[[Any, int], Any]
 
 _ROS_FAMILY: dict[str, tuple[str, Normaliser]] = {
@@ -314,6 +418,7 @@ _ROS_FAMILY: dict[str, tuple[str, Normaliser]] = {
     "sensor_msgs/CameraInfo": (CALIBRATION, _ros_calibration),
     "sensor_msgs/LaserScan": (SCAN, _ros_scan),
     "tf2_msgs/TFMessage": (TRANSFORMS, _ros_tf),
+    "vision_msgs/Detection2DArray": (KEYPOINTS, _ros_detections),
 }
 _FOXGLOVE_FAMILY: dict[str, tuple[str, Normaliser]] = {
     "foxglove.PointCloud": (CLOUD, _foxglove_cloud),
@@ -323,6 +428,7 @@ _FOXGLOVE_FAMILY: dict[str, tuple[str, Normaliser]] = {
     "foxglove.LaserScan": (SCAN, _foxglove_scan),
     "foxglove.FrameTransform": (TRANSFORMS, _foxglove_frame_transform),
     "foxglove.FrameTransforms": (TRANSFORMS, _foxglove_frame_transforms),
+    "foxglove.ImageAnnotations": (KEYPOINTS, _foxglove_annotations),
 }
 
 
@@ -333,10 +439,14 @@ def _build_table() -> dict[tuple[str, str], tuple[str, Normaliser]]:
         table[("cdr", f"{package}/msg/{message}")] = entry  # ROS 2
         table[("ros1", name)] = entry  # ROS 1 spelling
     table[("ros1", "tf/tfMessage")] = _ROS_FAMILY["tf2_msgs/TFMessage"]
+    # foxglove_msgs: the ROS spelling of the Foxglove schemas (same fields; ROS times).
+    table[("cdr", "foxglove_msgs/msg/ImageAnnotations")] = _FOXGLOVE_FAMILY["foxglove.ImageAnnotations"]
+    table[("ros1", "foxglove_msgs/ImageAnnotations")] = _FOXGLOVE_FAMILY["foxglove.ImageAnnotations"]
     for name, entry in _FOXGLOVE_FAMILY.items():
         table[("protobuf", name)] = entry
         table[("json", name)] = entry
     table[("json", TRUTH_SCHEMA)] = (TRUTH, _truth)
+    table[("json", KEYPOINTS_SCHEMA)] = (KEYPOINTS, _voodoo_keypoints)
     return table
 
 

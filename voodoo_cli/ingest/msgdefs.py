@@ -25,6 +25,21 @@ _PRIMITIVES: dict[str, str] = {
     "geometry_msgs/TransformStamped": (
         "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/Transform transform"
     ),
+    # vision_msgs 4 (ROS 2 Humble and later): 2D detections with a Point2D box centre.
+    "geometry_msgs/Point": "float64 x\nfloat64 y\nfloat64 z",
+    "geometry_msgs/Pose": "geometry_msgs/Point position\ngeometry_msgs/Quaternion orientation",
+    "geometry_msgs/PoseWithCovariance": "geometry_msgs/Pose pose\nfloat64[36] covariance",
+    "vision_msgs/Point2D": "float64 x\nfloat64 y",
+    "vision_msgs/Pose2D": "vision_msgs/Point2D position\nfloat64 theta",
+    "vision_msgs/BoundingBox2D": "vision_msgs/Pose2D center\nfloat64 size_x\nfloat64 size_y",
+    "vision_msgs/ObjectHypothesis": "string class_id\nfloat64 score",
+    "vision_msgs/ObjectHypothesisWithPose": (
+        "vision_msgs/ObjectHypothesis hypothesis\ngeometry_msgs/PoseWithCovariance pose"
+    ),
+    "vision_msgs/Detection2D": (
+        "std_msgs/Header header\nvision_msgs/ObjectHypothesisWithPose[] results\nvision_msgs/BoundingBox2D bbox\n"
+        "string id"
+    ),
 }
 
 # Top-level types: their own text and the nested types they need, in the order they are appended.
@@ -63,6 +78,23 @@ _TOP: dict[str, tuple[str, tuple[str, ...]]] = {
             "geometry_msgs/Transform",
             "geometry_msgs/Vector3",
             "geometry_msgs/Quaternion",
+        ),
+    ),
+    "vision_msgs/msg/Detection2DArray": (
+        "std_msgs/Header header\nvision_msgs/Detection2D[] detections",
+        (
+            "std_msgs/Header",
+            "builtin_interfaces/Time",
+            "vision_msgs/Detection2D",
+            "vision_msgs/ObjectHypothesisWithPose",
+            "vision_msgs/ObjectHypothesis",
+            "geometry_msgs/PoseWithCovariance",
+            "geometry_msgs/Pose",
+            "geometry_msgs/Point",
+            "geometry_msgs/Quaternion",
+            "vision_msgs/BoundingBox2D",
+            "vision_msgs/Pose2D",
+            "vision_msgs/Point2D",
         ),
     ),
 }

@@ -173,6 +173,7 @@ class BodyModel:
                     "weight": float(j.weight),
                     "parent_anchor": pose_to_json(j.anchor2parent),
                     "child_anchor": pose_to_json(j.anchor2child),
+                    **({} if j.flexion_range_rad is None else {"flexion_range_rad": _r(j.flexion_range_rad)}),
                 }
                 for j in self.joints
             ],

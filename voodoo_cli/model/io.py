@@ -93,6 +93,8 @@ def body_from_json(doc: dict[str, Any], where: str = "<body model>") -> BodyMode
                 weight=float(d["weight"]),
                 anchor2parent=pose_from_json(d["parent_anchor"]),
                 anchor2child=pose_from_json(d["child_anchor"]),
+                flexion_range_rad=None if d.get("flexion_range_rad") is None else
+                (float(d["flexion_range_rad"][0]), float(d["flexion_range_rad"][1])),
             )
         )
 

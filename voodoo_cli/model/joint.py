@@ -42,7 +42,9 @@ class Joint:
 
     `half_axes_m` (2,) along the anchor frame's x and y; `anchor2parent` / `anchor2child` (4, 4) the
     anchor frame in the two limb frames; `weight` scales this joint's bands (the ratio of measured to
-    artificial correspondences is a tracker setting, paper 4.3).
+    artificial correspondences is a tracker setting, paper 4.3). `flexion_range_rad` (lo, hi), hinges only:
+    the child's rotation about the anchor's x axis (the hinge line), relative to the rest pose, stays in
+    this range (a knee bends backwards only, an elbow forwards); None leaves it free.
     """
 
     name: str
@@ -52,6 +54,7 @@ class Joint:
     weight: float
     anchor2parent: np.ndarray
     anchor2child: np.ndarray
+    flexion_range_rad: tuple[float, float] | None = None  # hinge: allowed turn about the anchor's x (the line)
 
     @property
     def kind(self) -> str:

@@ -140,7 +140,7 @@ def registered_depth_image(depth: DepthObservation, color: ColorObservation) -> 
     return image
 
 
-def projected_depth_image(depth: DepthObservation, color: ColorObservation) -> np.ndarray:
+def projected_depth_image(depth: DepthObservation, color: ColorObservation, motion_m: float = 0.0) -> np.ndarray:
     """(H, W) float32 depth along the colour camera's optical axis (NaN = not seen) from a depth
     source that is *not* registered to it (a ToF camera beside the colour camera).
 
@@ -148,6 +148,11 @@ def projected_depth_image(depth: DepthObservation, color: ColorObservation) -> n
     several fall on one pixel the nearest wins, and a minimum filter as large as one depth pixel's
     footprint in the colour image closes the gaps between the sparse projections (the nearer
     surface grows by up to half a footprint, so a face keeps its own depth at its border).
+
+    `motion_m`: how far the scene may have moved between the depth and the colour capture (the
+    stamps' difference times a top speed, docs/sensors.md); the near surfaces grow by that much more
+    (in pixels at the range of the nearest 5 % of the points), so that a fast hand the colour camera
+    sees a few pixels beside where the depth camera saw it keeps its depth instead of the wall's.
     """
     import cv2
 
@@ -182,7 +187,10 @@ def projected_depth_image(depth: DepthObservation, color: ColorObservation) -> n
         pitch = _pixel_angle_rad(np.asarray(depth.points_fixed_xyz) - np.asarray(depth.sensor2fixed)[:3, 3],
                                  depth.pixel_uv[:, 0], depth.pixel_uv[:, 1])
     footprint = K[0, 0] * pitch if pitch > 0 else 5.0
-    size = int(np.clip(np.ceil(footprint) + 1, 1, 15))
+    if motion_m > 0:
+        near_z = max(float(np.percentile(pts[:, 2], 5.0)), 0.3)
+        footprint += 2.0 * K[0, 0] * motion_m / near_z  # grows by motion on every side
+    size = int(np.clip(np.ceil(footprint) + 1, 1, 25))
     if size > 1:
         image = cv2.erode(image, cv2.getStructuringElement(cv2.MORPH_RECT, (size, size)))
     image[~np.isfinite(image)] = np.nan

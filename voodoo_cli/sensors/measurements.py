@@ -108,14 +108,16 @@ def build_measurements(
         weight_blocks.append(weights)
         sensor_blocks.append(np.full(xyz.shape[0], len(sensor_names) - 1, dtype=np.int16))
 
+    depth = frame.depth
+    xyz = np.asarray(depth.points_fixed_xyz, dtype=np.float64).reshape(-1, 3)
+    origin = np.asarray(depth.sensor2fixed, dtype=np.float64)[:3, 3]
+    fp = settings.depth.flying_pixels
+    if fp.enabled and depth.pixel_uv is not None and depth.image_shape is not None and xyz.shape[0]:
+        # np.compress: several times faster than boolean indexing of an (N, 3) array.
+        xyz = np.compress(flying_pixel_mask(xyz, depth.pixel_uv, depth.image_shape, origin, fp), xyz, axis=0)
+    # Not fused: the tracker still needs a start pose (2D-only tracking, paper section 7 / Fig. 6 row 3)
+    init_xyz = np.zeros((0, 3)) if "tof" in sensors else xyz
     if "tof" in sensors:
-        depth = frame.depth
-        xyz = np.asarray(depth.points_fixed_xyz, dtype=np.float64).reshape(-1, 3)
-        origin = np.asarray(depth.sensor2fixed, dtype=np.float64)[:3, 3]
-        fp = settings.depth.flying_pixels
-        if fp.enabled and depth.pixel_uv is not None and depth.image_shape is not None and xyz.shape[0]:
-            # np.compress: several times faster than boolean indexing of an (N, 3) array.
-            xyz = np.compress(flying_pixel_mask(xyz, depth.pixel_uv, depth.image_shape, origin, fp), xyz, axis=0)
         kind = depth_kind(depth, settings.depth)
         weights = np.full(xyz.shape[0], w.stereo if kind == "stereo" else w.tof)
         if settings.depth.range_weighting.enabled:
@@ -124,7 +126,12 @@ def build_measurements(
         counts["tof"] = int(xyz.shape[0])
 
     if "laser" in sensors:
-        blocks = [np.asarray(scan.points_fixed_xyz, dtype=np.float64).reshape(-1, 3) for scan in frame.lasers]
+        scans = frame.lasers
+        if settings.laser_scans == "nearest" and len(scans) > 1:
+            # a moving leg is in another place in each scan (25 Hz against 15 Hz): the scan taken nearest
+            # to the depth capture disagrees least with the depth points
+            scans = (min(scans, key=lambda scan: abs(scan.stamp_ns - frame.depth.stamp_ns)),)
+        blocks = [np.asarray(scan.points_fixed_xyz, dtype=np.float64).reshape(-1, 3) for scan in scans]
         xyz = np.concatenate(blocks) if blocks else np.zeros((0, 3))
         add_points("laser", xyz, np.full(xyz.shape[0], w.laser))
         counts["laser"] = int(xyz.shape[0])
@@ -133,6 +140,7 @@ def build_measurements(
     ray_d: list[np.ndarray] = []
     ray_w: list[np.ndarray] = []
     ray_size: list[np.ndarray] = []
+    ray_range: list[np.ndarray] = []
     features: list[str] = []
     use_skin = bool({"camera", "skin"} & sensors)
     use_keypoints = bool({"camera", "keypoints"} & sensors)
@@ -148,7 +156,9 @@ def build_measurements(
             depth_m = registered_depth_image(frame.depth, color) if use_gate else None
             if use_gate and depth_m is None and gate.project_unregistered and frame.depth.points_fixed_xyz.size:
                 # A separate depth camera sees another field of view: what it does not see stays skin.
-                depth_m = projected_depth_image(frame.depth, color)
+                # the two cameras are not triggered together: a hand moves between the captures
+                motion_m = gate.max_speed_m_s * abs(color.stamp_ns - frame.depth.stamp_ns) * 1e-9
+                depth_m = projected_depth_image(frame.depth, color, motion_m)
                 lenient = dataclasses.replace(gate, drop_unknown=False)
                 skin_settings = dataclasses.replace(skin_settings, depth_gate=lenient)
             blobs = detect_skin_blobs(color.image_rgb, skin_settings, depth_m)
@@ -167,6 +177,9 @@ def build_measurements(
                 ray_d.append(d)
                 ray_w.append(np.full(len(blobs), np.nan))
                 ray_size.append(np.array([b.area_px for b in blobs]))
+                # depth along the optical axis -> range along each ray (the blob's surface point)
+                axis = np.asarray(color.camera2fixed, dtype=np.float64)[:3, 2]
+                ray_range.append(np.array([b.depth_m for b in blobs]) / np.maximum(d @ axis, 1e-6))
                 features.extend(["skin"] * len(blobs))
                 n_skin = len(blobs)
         counts["skin"] = n_skin
@@ -178,6 +191,7 @@ def build_measurements(
             ray_d.append(d)
             ray_w.append(kw)
             ray_size.append(np.zeros(len(labels)))
+            ray_range.append(np.full(len(labels), np.nan))
             features.extend(labels)
         counts.update(kp_counts)
 
@@ -194,6 +208,10 @@ def build_measurements(
         ray_weights=cat(ray_w, (0,)),
         ray_features=tuple(features),
         ray_sizes_px=cat(ray_size, (0,)),
+        ray_ranges_m=cat(ray_range, (0,)),
+        range_tolerance_m=settings.skin.depth_gate.range_tolerance_m,
         counts=counts,
         feature_weights={"face": w.face, "hand": w.hand},
+        sensor_limbs={name: settings.sensor_limbs[name] for name in sensor_names if name in settings.sensor_limbs},
+        init_points_xyz=init_xyz,
     )

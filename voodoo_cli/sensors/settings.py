@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import copy
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cache
 from importlib import resources
 from pathlib import Path
@@ -83,6 +83,14 @@ class DepthGate:
     max_jump_m: float
     drop_unknown: bool
     project_unregistered: bool
+    # A blob's depth (docs/sensors.md "Blob depth"): the median of its pixels' depths when at least this
+    # fraction of them has one; the tracker rejects a face / hand candidate whose depth differs from the
+    # feature's by more than range_tolerance_m along the ray.
+    min_known_fraction: float = 0.3
+    range_tolerance_m: float = 0.4
+    # top speed of a hand (m/s) for the motion allowance of a depth camera not triggered with the colour
+    # camera (projected depth only; registered RGB-D depth is taken at the same instant)
+    max_speed_m_s: float = 3.0
 
 
 @dataclass(frozen=True)
@@ -119,6 +127,12 @@ class SensorSettings:
     depth: DepthSettings
     skin: SkinSettings
     keypoints: KeypointSettings
+    # point sensor ("tof", "stereo", "laser") -> the only limbs its points may be matched to (a laser
+    # at shin height sees the lower legs); a sensor not named, or naming no limb of the body, is free
+    sensor_limbs: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    # "nearest": of the laser scans attached to a frame, only the one nearest in time to the depth capture;
+    # "all": every attached scan
+    laser_scans: str = "nearest"
 
     def to_json(self) -> dict[str, Any]:
         """The complete settings document (validates against sensor-config.schema.json)."""
@@ -150,6 +164,9 @@ class SensorSettings:
                     "enabled": s.depth_gate.enabled, "max_range_m": s.depth_gate.max_range_m,
                     "max_jump_m": s.depth_gate.max_jump_m, "drop_unknown": s.depth_gate.drop_unknown,
                     "project_unregistered": s.depth_gate.project_unregistered,
+                    "min_known_fraction": s.depth_gate.min_known_fraction,
+                    "range_tolerance_m": s.depth_gate.range_tolerance_m,
+                    "max_speed_m_s": s.depth_gate.max_speed_m_s,
                 },
             },
             "keypoints": {
@@ -157,6 +174,8 @@ class SensorSettings:
                 "weight_by_confidence": k.weight_by_confidence,
                 "face_labels": list(k.face_labels), "hand_labels": list(k.hand_labels),
             },
+            "sensor_limbs": {name: list(limbs) for name, limbs in self.sensor_limbs.items()},
+            "laser": {"scans": self.laser_scans},
         }
 
 
@@ -264,6 +283,9 @@ def _from_document(doc: dict[str, Any]) -> SensorSettings:
                 max_jump_m=float(s["depth_gate"]["max_jump_m"]),
                 drop_unknown=bool(s["depth_gate"]["drop_unknown"]),
                 project_unregistered=bool(s["depth_gate"]["project_unregistered"]),
+                min_known_fraction=float(s["depth_gate"]["min_known_fraction"]),
+                range_tolerance_m=float(s["depth_gate"]["range_tolerance_m"]),
+                max_speed_m_s=float(s["depth_gate"]["max_speed_m_s"]),
             ),
         ),
         keypoints=KeypointSettings(
@@ -273,6 +295,8 @@ def _from_document(doc: dict[str, Any]) -> SensorSettings:
             face_labels=tuple(k["face_labels"]),
             hand_labels=tuple(k["hand_labels"]),
         ),
+        sensor_limbs={name: tuple(limbs) for name, limbs in doc.get("sensor_limbs", {}).items()},
+        laser_scans=str(doc.get("laser", {}).get("scans", "nearest")),
     )
 
 

@@ -33,6 +33,10 @@ class SkinBlob:
     area_px: float
     bbox_xywh: tuple[int, int, int, int]
     mean_rgb: tuple[float, float, float]
+    # Median depth (m, along the camera's optical axis) of the blob's pixels that have one, when a
+    # depth image was given and at least `depth_gate.min_known_fraction` of them do; else NaN. The
+    # tracker compares it with the depth of the face / hand it considers (docs/sensors.md).
+    depth_m: float = float("nan")
 
 
 def _skin_settings(settings: SensorSettings | SkinSettings) -> SkinSettings:
@@ -77,9 +81,16 @@ def skin_mask(
     `scale` = full-resolution pixels per working pixel (1.0 when not downscaled). `depth_m`
     (H, W) metres registered to the image (NaN = unknown) enables the depth gate when set.
     """
+    mask, work, scale, _ = _segment(image_rgb, _skin_settings(settings), depth_m)
+    return mask, work, scale
+
+
+def _segment(
+    image_rgb: np.ndarray, skin: SkinSettings, depth_m: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray, float, np.ndarray | None]:
+    """`skin_mask` plus the depth at the working size (None without depth or gate)."""
     import cv2
 
-    skin = _skin_settings(settings)
     height, width = image_rgb.shape[:2]
     scale = 1.0
     work = image_rgb
@@ -95,6 +106,7 @@ def skin_mask(
     closing = _kernel(skin.close_kernel_px)
     if closing is not None:
         mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, closing)
+    small = None
     # The depth gate comes after the morphology, so that closing cannot bridge its cuts again.
     if depth_m is not None and skin.depth_gate.enabled:
         if depth_m.shape != (height, width):
@@ -103,7 +115,21 @@ def skin_mask(
             np.asarray(depth_m, np.float32), (work.shape[1], work.shape[0]), interpolation=cv2.INTER_NEAREST
         )
         _depth_gate(mask, small, skin.depth_gate)
-    return mask, work, scale
+    return mask, work, scale, small
+
+
+def _blob_depths(labels: np.ndarray, depth: np.ndarray, chosen_labels: np.ndarray, min_known: float) -> np.ndarray:
+    """(B,) median depth of each chosen label's pixels with a depth; NaN when too few have one."""
+    from scipy import ndimage
+
+    known = np.isfinite(depth) & (depth > 0)
+    n_all = ndimage.sum_labels(np.ones_like(depth, dtype=np.float64), labels, chosen_labels)
+    n_known = ndimage.sum_labels(known.astype(np.float64), labels, chosen_labels)
+    med = np.full(chosen_labels.size, np.nan)
+    ok = n_known >= np.maximum(1.0, min_known * n_all)
+    if ok.any():
+        med[ok] = ndimage.median(np.where(known, depth, 0.0), np.where(known, labels, 0), chosen_labels[ok])
+    return med
 
 
 def detect_skin_blobs(
@@ -122,7 +148,7 @@ def detect_skin_blobs(
         raise ValueError(f"image_rgb must be (H, W, 3) uint8, got {image_rgb.shape} {image_rgb.dtype}")
     if skin.max_blobs == 0:
         return []
-    mask, work, scale = skin_mask(image_rgb, skin, depth_m)
+    mask, work, scale, small_depth = _segment(image_rgb, skin, depth_m)
     n_labels, labels, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
     if n_labels <= 1:
         return []
@@ -140,6 +166,9 @@ def detect_skin_blobs(
         roi_labels = labels[y : y + h, x : x + w]
         mean_rgb[i + 1] = cv2.mean(work[y : y + h, x : x + w], mask=(roi_labels == i + 1).view(np.uint8))[:3]
     # Working pixel i covers full-resolution [i*scale, (i+1)*scale): its centre is (i + 0.5)*scale - 0.5.
+    depths = np.full(n_labels, np.nan)
+    if small_depth is not None:
+        depths[chosen + 1] = _blob_depths(labels, small_depth, chosen + 1, skin.depth_gate.min_known_fraction)
     centre_full = (centroids[1:] + 0.5) * scale - 0.5
     x0 = np.floor(stats[1:, cv2.CC_STAT_LEFT] * scale).astype(int)
     y0 = np.floor(stats[1:, cv2.CC_STAT_TOP] * scale).astype(int)
@@ -151,6 +180,7 @@ def detect_skin_blobs(
             area_px=float(area_full[i]),
             bbox_xywh=(int(x0[i]), int(y0[i]), int(x1[i] - x0[i]), int(y1[i] - y0[i])),
             mean_rgb=tuple(float(c) for c in mean_rgb[i + 1]),
+            depth_m=float(depths[i + 1]),
         )
         for i in chosen
     ]

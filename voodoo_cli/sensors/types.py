@@ -50,9 +50,20 @@ class Measurements:
     hand by proximity of the ray to their reference points, or drops it. `ray_weights` of a "skin"
     candidate is NaN: the tracker gives it the face or hand weight of the feature it is assigned to.
     `ray_sizes_px` (M,) blob area in pixels (0 for keypoints), a hint for the association.
+    `ray_ranges_m` (M,) distance from the ray's origin along it to the blob's surface, measured by
+    the depth sensor (the blob's median depth), NaN where unknown (no depth fused, the blob outside the
+    depth camera's view, a keypoint); with `range_tolerance_m` the tracker rejects a candidate whose
+    range disagrees with the face's / hand's (a skin-coloured poster behind the person).
 
     Pre-assigned points: `labelled_xyz` (K, 3), `labelled_limbs` length-K tuple of limb names,
     `labelled_weights` (K,).
+
+    `sensor_limbs` maps a point sensor name (in `sensor_names`) to the only limbs its points may be
+    matched to (the laser: the lower legs); a sensor not in it is free.
+
+    `init_points_xyz` (N, 3): the depth points of a frame whose depth sensor is *not* fused
+    (`--sensors camera`), for the tracker's (re)initialisation only (docs/tracker.md "Fusion"); empty
+    when the depth points are fused (they are then `points_xyz`).
 
     `counts` maps a sensor name to how many measurements it gave this frame (after validity
     filtering, before the tracker's box filters).
@@ -67,10 +78,14 @@ class Measurements:
     ray_weights: np.ndarray = field(default_factory=lambda: _empty((0,)))
     ray_features: tuple[str, ...] = ()
     ray_sizes_px: np.ndarray = field(default_factory=lambda: _empty((0,)))
+    ray_ranges_m: np.ndarray | None = None  # (M,) or None = all unknown (older producers)
+    range_tolerance_m: float = 0.4
     labelled_xyz: np.ndarray = field(default_factory=lambda: _empty((0, 3)))
     labelled_limbs: tuple[str, ...] = ()
     labelled_weights: np.ndarray = field(default_factory=lambda: _empty((0,)))
     counts: dict[str, int] = field(default_factory=dict)
+    sensor_limbs: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    init_points_xyz: np.ndarray = field(default_factory=lambda: _empty((0, 3)))
     # The weight a "skin" candidate ray takes once the tracker assigns it to the face or a hand
     # (the sensor settings' face/hand weights; defaults from the shipped settings).
     feature_weights: dict[str, float] = field(

@@ -315,6 +315,14 @@ def bvh_motion(path: str | Path, height_m: float | None = None, scale: float | N
     hips = 0.5 * (P[:, HANIM_JOINTS.index("l_hip")] + P[:, HANIM_JOINTS.index("r_hip")])
     if mapping["sacroiliac"] == mapping["humanoid_root"]:
         P[:, HANIM_JOINTS.index("sacroiliac")] = hips
+    # humanoid_root: a BVH root ("Hips") sits wherever the file's author put it (CMU: 9 cm ABOVE the
+    # hip joints), while H-Anim puts humanoid_root on the spine 0.091 m below the hips of its 1.75 m
+    # default figure (0.824 vs 0.915 m). Place it the H-Anim way, so the truth means the same joint
+    # for every motion source.
+    spine = P[:, HANIM_JOINTS.index("vl5")] - hips
+    spine /= np.maximum(np.linalg.norm(spine, axis=1, keepdims=True), 1e-9)
+    subject_height = natural_height if height_m is None else height_m
+    P[:, HANIM_JOINTS.index("humanoid_root")] = hips - spine * (0.091 * subject_height / 1.75)
     # Face +x at the first frame: forward = left x up, left = from the right hip to the left hip.
     left = P[0, HANIM_JOINTS.index("l_hip")] - P[0, HANIM_JOINTS.index("r_hip")]
     forward = np.array([left[1], -left[0]])

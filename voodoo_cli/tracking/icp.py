@@ -13,6 +13,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from voodoo_cli.model.body import BodyModel
 from voodoo_cli.tracking.bands import BandTable, band_rows, band_table
@@ -37,11 +38,68 @@ class BodyTables:
     features: FeatureTable
     hold_limb: np.ndarray  # (H,) limb of each hold row
     hold_points: np.ndarray  # (3, H) points in their limb frame: model = data, tiny weight
+    parent: np.ndarray  # (L,) index of each limb's parent limb, -1 for the root
     reach: np.ndarray  # (L,) farthest surface point from the limb origin (rotation -> displacement)
+    feet: np.ndarray = field(default_factory=lambda: np.zeros(0, np.intp))  # lower legs: their far end is a sole
+    hinge_limits: HingeLimits | None = None  # hinges with a flexion range
 
     @property
     def n_limbs(self) -> int:
         return len(self.names)
+
+
+@dataclass(frozen=True)
+class HingeLimits:
+    """Hinge joints with a flexion range: parent (H,), child (H,) limb indices, the anchor in the parent's and
+    the child's frames (H, 4, 4) turned so that the hinge line is the anchor's x, and the range lo, hi (H,)."""
+
+    parent: np.ndarray
+    child: np.ndarray
+    anchor2parent: np.ndarray
+    anchor2child: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+
+    @staticmethod
+    def of(body: BodyModel) -> HingeLimits | None:
+        idx = body.limb_index()
+        js = [j for j in body.joints if j.flexion_range_rad is not None and j.kind == "hinge"]
+        if not js:
+            return None
+        y_to_x = np.eye(4)
+        y_to_x[:3, :3] = [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]  # the line along y: turn y to x
+        turn = [np.eye(4) if j.half_axes_m[0] > 0 else y_to_x for j in js]
+        return HingeLimits(
+            parent=np.array([idx[j.parent_limb] for j in js], dtype=np.intp),
+            child=np.array([idx[j.child_limb] for j in js], dtype=np.intp),
+            anchor2parent=np.stack([j.anchor2parent @ q for j, q in zip(js, turn)]),
+            anchor2child=np.stack([j.anchor2child @ q for j, q in zip(js, turn)]),
+            lo=np.array([j.flexion_range_rad[0] for j in js]),
+            hi=np.array([j.flexion_range_rad[1] for j in js]),
+        )
+
+
+def limit_hinges(T: np.ndarray, limits: HingeLimits | None) -> None:
+    """Keep every limited hinge's flexion in range (in place on poses T (L, 4, 4)): a child turned past a
+    limit about the hinge line is turned back onto it about the line through the parent's anchor. Other
+    rotation components are left to the bands."""
+    if limits is None:
+        return
+    Fp = T[limits.parent] @ limits.anchor2parent
+    Fc = T[limits.child] @ limits.anchor2child
+    Rrel = np.swapaxes(Fp[:, :3, :3], 1, 2) @ Fc[:, :3, :3]
+    theta = np.arctan2(Rrel[:, 2, 1] - Rrel[:, 1, 2], Rrel[:, 1, 1] + Rrel[:, 2, 2])  # turn about the line (x)
+    delta = np.clip(theta, limits.lo, limits.hi) - theta
+    out = np.flatnonzero(np.abs(delta) > 1e-9)
+    if out.size == 0:
+        return
+    c, s = np.cos(delta[out]), np.sin(delta[out])
+    Rx = np.zeros((out.size, 4, 4))
+    Rx[:, 0, 0] = 1.0
+    Rx[:, 1, 1], Rx[:, 1, 2], Rx[:, 2, 1], Rx[:, 2, 2] = c, -s, s, c
+    Rx[:, 3, 3] = 1.0
+    F = Fp[out]
+    T[limits.child[out]] = F @ Rx @ np.linalg.inv(F) @ T[limits.child[out]]
 
 
 def body_tables(body: BodyModel, settings: TrackerSettings) -> BodyTables:
@@ -61,7 +119,10 @@ def body_tables(body: BodyModel, settings: TrackerSettings) -> BodyTables:
         features=feature_table(body, settings.features.face_weight, settings.features.hand_weight),
         hold_limb=np.repeat(np.arange(L), 4),
         hold_points=np.ascontiguousarray(pts.reshape(-1, 3).T),
+        parent=np.array([-1 if b.parent is None else body.limb_names.index(b.parent) for b in body.limbs], np.intp),
         reach=np.hypot(params[:, 4], np.max(params[:, :4], axis=1)),
+        feet=np.array([i for i, n in enumerate(body.limb_names) if n.endswith("lower_leg")], dtype=np.intp),
+        hinge_limits=HingeLimits.of(body),
     )
 
 
@@ -88,9 +149,13 @@ class FrameInputs:
     ray_dirs: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     ray_features: tuple[str, ...] = ()
     ray_weights: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    ray_ranges: np.ndarray | None = None  # (M,) measured range along each ray (NaN/None = unknown), features.py
+    range_tolerance_m: float = 0.4
     p2p_points: np.ndarray = field(default_factory=lambda: np.zeros((3, 0)))
     p2p_feature: np.ndarray = field(default_factory=lambda: np.zeros(0, np.intp))
     p2p_weight: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    floor: float | None = None  # floor height along `up` (feet rest on it), None: unknown
+    up: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
 
 
 @dataclass(frozen=True)
@@ -118,12 +183,36 @@ def _to_limb(R: np.ndarray, t: np.ndarray, limb: np.ndarray, p: np.ndarray) -> n
                      Rg[2] * d0 + Rg[5] * d1 + Rg[8] * d2])  # fmt: skip
 
 
+def _rigid_inverse(T: np.ndarray) -> np.ndarray:
+    """(..., 4, 4) inverses of rigid transforms (transpose the rotation)."""
+    out = np.zeros(T.shape)
+    Rt = np.swapaxes(T[..., :3, :3], -1, -2)
+    out[..., :3, :3] = Rt
+    out[..., :3, 3] = -np.einsum("...ij,...j->...i", Rt, T[..., :3, 3])
+    out[..., 3, 3] = 1.0
+    return out
+
+
 def _as_transforms(R: np.ndarray, t: np.ndarray) -> np.ndarray:
     out = np.zeros((R.shape[0], 4, 4))
     out[:, :3, :3] = R
     out[:, :3, 3] = t
     out[:, 3, 3] = 1.0
     return out
+
+
+def _limit_turn(dR: np.ndarray, dt: np.ndarray, m: np.ndarray, limb: int, max_angle: float) -> None:
+    """Scale limb `limb`'s step rotation (in place) down to `max_angle` rad, keeping its rows' weighted
+    centroid where the fit put it (`m`: that limb's moments). The root may not spin: a whole body turning
+    by tens of degrees in one frame is a wrong fit (a fast sidestep, a half-seen body), not a person."""
+    angle = np.arccos(np.clip((np.trace(dR[limb]) - 1.0) / 2.0, -1.0, 1.0))
+    if angle <= max_angle or m[0] <= 0:
+        return
+    rotvec = Rotation.from_matrix(dR[limb]).as_rotvec()
+    R = Rotation.from_rotvec(rotvec * (max_angle / angle)).as_matrix()
+    mx, mp = m[1:4] / m[0], m[4:7] / m[0]
+    dt[limb] = mp - R @ mx
+    dR[limb] = R
 
 
 def run_icp(
@@ -139,6 +228,9 @@ def run_icp(
     L = tables.n_limbs
     params_rows = np.ascontiguousarray(tables.params[frame.limb].T)  # (5, K) gathered once per frame
     max_d = settings.closest_point.max_distance_m
+    robust = settings.closest_point.robust_scale_m
+    max_turn = settings.icp.max_root_turn_rad
+    root = int(np.flatnonzero(tables.parent < 0)[0]) if tables.parent.size else -1
     k_art = settings.joints.artificial_per_measured
     groups = PointGroups(frame.point_id)
     gated_group = frame.gated[groups.order][groups.starts] if frame.gated.size else np.zeros(0, bool)
@@ -147,6 +239,13 @@ def run_icp(
     margin = settings.limb_boxes.share_margin_m
     feat = tables.features
     hold_w = np.full(tables.hold_limb.size, settings.joints.hold_weight)
+    # posture rows: a limb with little data keeps its pose relative to its parent at the frame's start (a
+    # hidden arm is carried by the torso instead of spinning freely about a one-point shoulder band)
+    has_parent = tables.parent >= 0
+    posture_limb = np.flatnonzero(has_parent[tables.hold_limb])
+    parent_rows = tables.parent[has_parent]
+    start_rel = _rigid_inverse(limb2fixed[parent_rows]) @ limb2fixed[has_parent]  # (P, 4, 4) limb in parent
+    min_w = settings.joints.min_limb_weight
     seconds = dict.fromkeys(STEP_STAGES, 0.0)
     steps: list[StepTiming] = []
     residual = np.nan
@@ -168,6 +267,11 @@ def run_icp(
             c, d, direction = closest_point_on_limbs(q, params_rows, start=direction, ellipse_iterations=(1,))
         keep = ((d <= max_d) & resolve_overlap(d, frame.limb, groups, policy, tables.adjacency, margin)) | ~frame.gated
         x_m, p_m, w_m, l_m = c[:, keep], q[:, keep], frame.weight[keep], frame.limb[keep]
+        if robust > 0:
+            # Cauchy weights: a point far from its limb's surface (another limb's point taken by the wrong
+            # limb, a flying pixel) pulls less than one on it; labelled points keep their weight
+            r = d[keep] / robust
+            w_m = np.where(frame.gated[keep], w_m / (1.0 + r * r), w_m)
         if n_gated:
             nearest_d = np.minimum.reduceat(d[groups.order], groups.starts)
             inliers = int(np.count_nonzero((nearest_d <= max_d) & gated_group))
@@ -177,7 +281,7 @@ def run_icp(
         ref_fixed = (np.einsum("fij,jf->if", R[feat.limb], feat.point_limb) + t[feat.limb].T).T  # (F, 3)
         ray_i, ray_f, ray_w = associate_rays(
             feat, ref_fixed, frame.ray_origins, frame.ray_dirs, frame.ray_features, frame.ray_weights,
-            settings.features.gate_m,
+            settings.features.gate_m, frame.ray_ranges, frame.range_tolerance_m,
         )  # fmt: skip
         goal = np.concatenate([ray_targets(ref_fixed[ray_f], frame.ray_origins[ray_i], frame.ray_dirs[ray_i]).T,
                                frame.p2p_points], axis=1)  # fmt: skip
@@ -203,10 +307,39 @@ def run_icp(
             tables.bands, T, measured_per_limb, k_art, settings.joints.min_limb_weight, settings.joints.band_target,
             goal,
         )  # fmt: skip
+        m_posture = 0.0
+        if posture_limb.size and settings.joints.posture_weight > 0:
+            wanted = np.zeros((L, 4, 4))
+            wanted[has_parent] = goal[parent_rows] @ start_rel
+            wanted[~has_parent] = T[~has_parent]
+            D = _rigid_inverse(T) @ wanted  # the wanted pose in the current limb frame
+            li = tables.hold_limb[posture_limb]
+            x_h = tables.hold_points[:, posture_limb]
+            p_h = np.einsum("kij,jk->ik", D[li, :3, :3], x_h) + D[li, :3, 3].T
+            missing = np.maximum(min_w - measured_per_limb, 0.0)
+            w_h = settings.joints.posture_weight * missing[li] / 4.0
+            m_posture = moments(x_h, p_h, w_h, li, L)
+        if frame.floor is not None and tables.feet.size and settings.joints.floor_weight > 0:
+            # ground contact: the lowest sole rests on the floor (the feet are often below a ToF camera's view,
+            # and nothing else stops the body from sliding up or down along its axes)
+            sole_limb = np.zeros((3, tables.feet.size))
+            sole_limb[2] = tables.params[tables.feet, 4]  # a lower leg runs from the knee (origin) to the sole
+            soles = np.einsum("fij,jf->fi", R[tables.feet], sole_limb) + t[tables.feet]
+            lowest = int(np.argmin(soles @ frame.up))
+            foot = tables.feet[lowest]
+            target = soles[lowest] - (soles[lowest] @ frame.up - frame.floor) * frame.up
+            p_f = R[foot].T @ (target - t[foot])
+            w_floor = settings.joints.floor_weight * max(min_w, measured_per_limb[foot])
+            m_posture = m_posture + moments(sole_limb[:, lowest : lowest + 1], p_f[:, None], np.array([w_floor]),
+                                            np.array([foot]), L)  # fmt: skip
         t3 = clock()
 
-        dR, dt = fit_rigid(m_meas + m_hold + moments(x_b, p_b, w_b, tables.bands.limb, L))
+        m_all = m_meas + m_hold + m_posture + moments(x_b, p_b, w_b, tables.bands.limb, L)
+        dR, dt = fit_rigid(m_all)
+        if max_turn > 0 and root >= 0:
+            _limit_turn(dR, dt, m_all[root], root, max_turn)
         T = T @ _as_transforms(dR, dt)
+        limit_hinges(T, tables.hinge_limits)
         W = m_meas[:, 0].sum()
         before = (
             np.sqrt(residual_sq(m_meas, np.broadcast_to(np.eye(3), (L, 3, 3)), np.zeros((L, 3))).sum() / W)

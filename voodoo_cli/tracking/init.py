@@ -1,8 +1,13 @@
-"""Automatic initialisation: find the person, place the standing rest model facing the sensor.
+"""Automatic initialisation: find the person, place the standing rest model at a chosen heading.
 
 The person is the largest person-sized cluster of points above the floor (the floor is the lowest points
 along `up`) and within range of the sensor, which sits roughly at the fixed frame's origin. Clusters are
 connected components of an occupancy grid (scipy.ndimage.label), so the cost is linear in the points.
+
+Which way the person faces is not known from the cluster alone (a person in profile and one facing the
+sensor give clusters of similar size): `place_body` places the model at any heading (`yaw_rad`, relative
+to facing the sensor) and the tracker tries several headings, keeping the best fit (`tracker.py`,
+`fit_quality.py`).
 """
 
 from __future__ import annotations
@@ -15,13 +20,31 @@ from scipy import ndimage
 from voodoo_cli.model.body import BodyModel
 from voodoo_cli.tracking.settings import Init
 
-__all__ = ["Placement", "find_person", "place_body"]
+__all__ = [
+    "Person",
+    "Placement",
+    "estimate_floor",
+    "find_person",
+    "heading_hypotheses",
+    "horizontal_basis",
+    "place_body",
+]
 
-_PERSON_HEIGHT = (0.4, 2.4)  # metres spanned along `up` by a plausible (partly seen) person
-_PERSON_WIDTH = 1.6  # largest horizontal extent
+# a plausible (partly seen) person: spans at least this much along `up`, reaches at least this high above
+# the floor (a bowing person still does; furniture such as chairs, bins, boxes and cabinets does not) and is
+# at most this wide horizontally (arms stretched out included)
+_PERSON_SPAN = (0.5, 2.4)
+_PERSON_MIN_TOP = 1.0
+_PERSON_WIDTH = 1.9
+# the floor estimate is trusted (to stand the model on and to measure the person's height against) when this
+# many points lie within _FLOOR_BAND of it, spread over at least _FLOOR_SPREAD metres
+_FLOOR_MIN_POINTS = 100
+_FLOOR_BAND = 0.04
+_FLOOR_SPREAD = 1.0
+_EDGE_RAD = np.deg2rad(1.0)  # a cluster this close to the view's side is cut off by it
 
 
-def _basis(up: np.ndarray) -> np.ndarray:
+def horizontal_basis(up: np.ndarray) -> np.ndarray:
     """(3, 3) rows: two horizontal unit vectors and `up`."""
     up = up / np.linalg.norm(up)
     helper = np.array([1.0, 0.0, 0.0]) if abs(up[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
@@ -30,13 +53,47 @@ def _basis(up: np.ndarray) -> np.ndarray:
     return np.stack([e1, np.cross(up, e1), up])
 
 
-def find_person(points_xyz: np.ndarray, up: np.ndarray, init: Init) -> tuple[np.ndarray, float] | None:
-    """Points (K, 3) of the person's cluster and the floor height along `up`, or None if none is found."""
+@dataclass(frozen=True)
+class Person:
+    """The person's cluster (K, 3) fixed frame, the floor height along `up` and whether the floor was seen
+    well enough to stand on (many points at that height over a wide area)."""
+
+    points_xyz: np.ndarray
+    floor: float
+    floor_seen: bool
+    at_view_edge: bool = False  # the cluster reaches the side of the sensor's view: the person is cut off
+
+
+def _floor_of(local: np.ndarray) -> tuple[float, bool]:
+    """Floor height and whether it was seen, from points (N, 3) whose last column is the height."""
+    # the lowest 1 % of the points, refined to the median of the points just above that (the 1st percentile
+    # alone sits a couple of centimetres under the floor: range noise)
+    low = float(np.percentile(local[:, 2], 1.0))
+    floor = float(np.median(local[local[:, 2] < low + 2 * _FLOOR_BAND, 2]))
+    on_floor = local[np.abs(local[:, 2] - floor) < _FLOOR_BAND, :2]
+    seen = bool(len(on_floor) >= _FLOOR_MIN_POINTS and np.max(np.ptp(on_floor, axis=0), initial=0.0) >= _FLOOR_SPREAD)
+    return floor, seen
+
+
+def estimate_floor(points_xyz: np.ndarray, up: np.ndarray) -> tuple[float, bool]:
+    """Floor height along `up` from points (N, 3), and whether the floor itself was seen (many points at
+    that height spread over a wide area) rather than just the lowest part of something."""
+    return _floor_of(points_xyz @ horizontal_basis(np.asarray(up, dtype=float)).T)
+
+
+def find_person(
+    points_xyz: np.ndarray, up: np.ndarray, init: Init, near_xyz: np.ndarray | None = None
+) -> Person | None:
+    """The person's cluster among points (N, 3), or None if none is found.
+
+    `near_xyz` (3,): where the person was last seen; among person-sized clusters the one nearest to it
+    wins (else the largest).
+    """
     if len(points_xyz) < init.min_cluster_points:
         return None
-    B = _basis(np.asarray(up, dtype=float))
+    B = horizontal_basis(np.asarray(up, dtype=float))
     local = points_xyz @ B.T  # (N, 3): horizontal, horizontal, height
-    floor = float(np.percentile(local[:, 2], 1.0))
+    floor, floor_seen = _floor_of(local)
     keep = (local[:, 2] > floor + init.floor_margin_m) & (np.hypot(local[:, 0], local[:, 1]) < init.max_range_m)
     pts, loc = points_xyz[keep], local[keep]
     if len(pts) < init.min_cluster_points:
@@ -48,20 +105,30 @@ def find_person(points_xyz: np.ndarray, up: np.ndarray, init: Init) -> tuple[np.
     point_label = labels[tuple(cell.T)]
     counts = np.bincount(point_label, minlength=n + 1)
     counts[0] = 0
-    best, best_count = 0, 0
-    fallback = int(np.argmax(counts))
+    near = None if near_xyz is None else (np.asarray(near_xyz, dtype=float) @ B.T)[:2]
+    best, best_key = 0, None
     for lab in np.argsort(counts)[::-1][: min(n, 20)]:  # the 20 largest clusters, not the points
         if counts[lab] < init.min_cluster_points:
             break
         c = loc[point_label == lab]
-        height = c[:, 2].max() - c[:, 2].min()
-        width = np.max(c[:, :2].max(axis=0) - c[:, :2].min(axis=0))
-        if _PERSON_HEIGHT[0] <= height <= _PERSON_HEIGHT[1] and width <= _PERSON_WIDTH and counts[lab] > best_count:
-            best, best_count = int(lab), int(counts[lab])
-    chosen = best if best_count else fallback
-    if counts[chosen] < init.min_cluster_points:
+        span = c[:, 2].max() - c[:, 2].min()
+        top = np.percentile(c[:, 2], 99.0) - floor
+        width = np.max(np.ptp(c[:, :2], axis=0))
+        if not (_PERSON_SPAN[0] <= span <= _PERSON_SPAN[1] and top >= _PERSON_MIN_TOP and width <= _PERSON_WIDTH):
+            continue
+        key = -counts[lab] if near is None else np.linalg.norm(np.median(c[:, :2], axis=0) - near)
+        if best_key is None or key < best_key:
+            best, best_key = int(lab), key
+    if best_key is None:
         return None
-    return pts[point_label == chosen], floor
+    chosen = point_label == best
+    # the view's sides: the extreme azimuths of all points (walls fill a room's view); a 360-degree sensor
+    # has none
+    az = np.arctan2(local[:, 1], local[:, 0])
+    lo, hi = np.percentile(az, [0.05, 99.95])
+    c_az = np.arctan2(loc[chosen, 1], loc[chosen, 0])
+    at_edge = bool(hi - lo < np.deg2rad(300.0) and (c_az.min() < lo + _EDGE_RAD or c_az.max() > hi - _EDGE_RAD))
+    return Person(pts[chosen], floor, floor_seen, at_edge)
 
 
 @dataclass(frozen=True)
@@ -71,9 +138,33 @@ class Placement:
     limb2fixed: np.ndarray  # (L, 4, 4) rest pose placed
 
 
-def place_body(body: BodyModel, cluster_xyz: np.ndarray, floor: float, up: np.ndarray, init: Init) -> Placement:
-    """The standing rest model at the cluster, facing the sensor (at the origin), feet on the floor."""
-    B = _basis(np.asarray(up, dtype=float))
+def heading_hypotheses(init: Init) -> np.ndarray:
+    """Headings (rad) to try, relative to facing the sensor: one for `toward_sensor` / `principal_axis`,
+    `init.yaw_hypotheses` evenly spread over the full turn for `hypotheses` (facing the sensor first)."""
+    if init.yaw != "hypotheses" or init.yaw_hypotheses <= 1:
+        return np.zeros(1)
+    return np.arange(init.yaw_hypotheses) * (2.0 * np.pi / init.yaw_hypotheses)
+
+
+def place_body(
+    body: BodyModel,
+    cluster_xyz: np.ndarray,
+    floor: float,
+    up: np.ndarray,
+    init: Init,
+    *,
+    yaw_rad: float = 0.0,
+    floor_seen: bool = False,
+    scale: bool = True,
+) -> Placement:
+    """The standing rest model at the cluster, turned `yaw_rad` (to its left) from facing the sensor (at the
+    origin), feet on the floor.
+
+    The body is scaled to the cluster's height above the floor (`scale_to_height`) when its feet reach the
+    floor or the floor itself was seen (`floor_seen`: a standing person's feet are on it even when the
+    sensor's view is cut off above them); `scale` False keeps the body as it is (a re-initialisation).
+    """
+    B = horizontal_basis(np.asarray(up, dtype=float))
     local = cluster_xyz @ B.T
     centre = np.median(local[:, :2], axis=0)
     bottom, top = np.percentile(local[:, 2], [0.5, 99.5])
@@ -84,17 +175,22 @@ def place_body(body: BodyModel, cluster_xyz: np.ndarray, floor: float, up: np.nd
         major = np.linalg.eigh(cov)[1][:, -1]
         across = np.array([-major[1], major[0]])
         toward = across if across @ toward >= 0 else -across
-    feet_seen = bottom - floor < 0.25
-    scale = 1.0
-    if init.scale_to_height and feet_seen:
-        scale = float(np.clip((top - floor) / body.height_m(), init.min_scale, init.max_scale))
-    body = body.scaled(scale) if scale != 1.0 else body
+    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
+    forward = np.array([c * toward[0] - s * toward[1], s * toward[0] + c * toward[1]])
+    on_floor = bottom - floor < 0.25 or floor_seen
+    factor = 1.0
+    if scale and init.scale_to_height and on_floor:
+        factor = float(np.clip((top - floor) / body.height_m(), init.min_scale, init.max_scale))
+    body = body.scaled(factor) if factor != 1.0 else body
     root = body.limb(body.root)
-    depth = float(max(root.bottom_radii_m[0], root.top_radii_m[0]))
-    # the sensor sees the front: the body's axis lies about a torso half-depth behind the median point
+    # the sensor sees the near side: the body's axis lies about the torso's radius along the view direction
+    # behind the median point (the support distance of the torso's ellipse in that direction)
+    a = float(max(root.bottom_radii_m[0], root.top_radii_m[0]))
+    b = float(max(root.bottom_radii_m[1], root.top_radii_m[1]))
+    depth = float(np.hypot(a * c, b * s))
     xy = centre - toward * depth
-    height = floor if feet_seen else top - body.height_m()
-    x_axis = toward[0] * B[0] + toward[1] * B[1]
+    height = floor if on_floor else top - body.height_m()
+    x_axis = forward[0] * B[0] + forward[1] * B[1]
     z_axis = B[2]
     body2fixed = np.eye(4)
     body2fixed[:3, :3] = np.column_stack([x_axis, np.cross(z_axis, x_axis), z_axis])

@@ -16,9 +16,10 @@ from voodoo_cli.tracking.settings import Loss
 __all__ = ["LossMonitor", "frame_is_bad"]
 
 
-def frame_is_bad(loss: Loss, n_body_box: int, inlier_ratio: float, residual_m: float) -> bool:
+def frame_is_bad(loss: Loss, n_body_box: int, inlier_ratio: float, residual_m: float, support: float = 1.0) -> bool:
     return bool(
         n_body_box < loss.min_points
+        or support < loss.min_support
         or not np.isfinite(inlier_ratio)
         or inlier_ratio < loss.min_inlier_ratio
         or not np.isfinite(residual_m)

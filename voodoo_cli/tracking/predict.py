@@ -46,11 +46,19 @@ PREDICTORS = {"none": _none, "root": _root, "limbs": _limbs}
 
 
 def predict(
-    history: list[tuple[int, np.ndarray]], stamp_ns: int, mode: str, gain: float, max_gap_frames: float, root: int
+    history: list[tuple[int, np.ndarray]],
+    stamp_ns: int,
+    mode: str,
+    gain: float,
+    max_gap_frames: float,
+    root: int,
+    max_speed_mps: float = 0.0,
 ) -> np.ndarray | None:
     """Predicted (L, 4, 4) poses at `stamp_ns` from the last two (stamp_ns, poses) of `history`.
 
-    None without history; the last pose when only one frame is known or the gap is too long.
+    None without history; the last pose when only one frame is known or the gap is too long. With
+    `max_speed_mps` > 0 the root's predicted displacement is capped at that speed (damped: one wrong, fast
+    frame-to-frame motion is not carried on at full speed).
     """
     if not history:
         return None
@@ -62,4 +70,9 @@ def predict(
     if period <= 0 or stamp_ns - t_last > max_gap_frames * period:
         return last.copy()
     s = gain * (stamp_ns - t_last) / period
+    if max_speed_mps > 0 and period >= 1_000_000:  # stamps under a millisecond apart are frame numbers
+        step_m = float(np.linalg.norm(last[root, :3, 3] - prev[root, :3, 3]))
+        cap_m = max_speed_mps * (stamp_ns - t_last) * 1e-9
+        if s * step_m > cap_m:
+            s = cap_m / step_m
     return PREDICTORS[mode](prev, last, s, root)

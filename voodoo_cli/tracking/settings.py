@@ -45,6 +45,7 @@ class Downsampling:
 @dataclass(frozen=True)
 class ClosestPoint:
     max_distance_m: float
+    robust_scale_m: float
 
 
 @dataclass(frozen=True)
@@ -61,6 +62,8 @@ class Joints:
     band_target: str  # "partner" | "midpoint"
     min_limb_weight: float
     hold_weight: float
+    posture_weight: float
+    floor_weight: float
 
     @property
     def artificial_per_measured(self) -> float:
@@ -74,6 +77,7 @@ class Icp:
     epsilon_m: float
     min_motion_m: float
     init_steps: int
+    max_root_turn_rad: float
 
 
 @dataclass(frozen=True)
@@ -81,6 +85,7 @@ class Prediction:
     mode: str  # "none" | "root" | "limbs"
     gain: float
     max_gap_frames: float
+    max_speed_mps: float
 
 
 @dataclass(frozen=True)
@@ -88,6 +93,16 @@ class Loss:
     min_points: int
     min_inlier_ratio: float
     max_residual_m: float
+    frames: int
+    min_support: float
+    max_speed_mps: float
+
+
+@dataclass(frozen=True)
+class Heading:
+    window_s: float
+    min_speed_mps: float
+    min_cosine: float
     frames: int
 
 
@@ -100,7 +115,11 @@ class Init:
     scale_to_height: bool
     min_scale: float
     max_scale: float
-    yaw: str  # "toward_sensor" | "principal_axis"
+    yaw: str  # "toward_sensor" | "principal_axis" | "hypotheses"
+    yaw_hypotheses: int
+    hypothesis_steps: int
+    score_tau_m: float
+    max_score_m: float
 
 
 @dataclass(frozen=True)
@@ -117,6 +136,7 @@ class TrackerSettings:
     prediction: Prediction
     loss: Loss
     init: Init
+    heading: Heading
 
     def to_json(self) -> dict[str, Any]:
         """The settings file format (as written into every pose-sequence header)."""

@@ -16,8 +16,11 @@ import numpy as np
 from voodoo_cli.model.body import BodyModel
 from voodoo_cli.sensors.types import Measurements
 from voodoo_cli.tracking.boxes import PointGroups, body_box_mask, candidate_pairs, downsample, resolve_overlap
+from voodoo_cli.tracking.features import depth_only, sensor_limb_rows
+from voodoo_cli.tracking.fit_quality import ViewGrid, fit_score, surface_samples
+from voodoo_cli.tracking.heading import mirror_limbs, turn_around
 from voodoo_cli.tracking.icp import BodyTables, FrameInputs, IcpResult, body_tables, run_icp
-from voodoo_cli.tracking.init import find_person, place_body
+from voodoo_cli.tracking.init import estimate_floor, find_person, heading_hypotheses, horizontal_basis, place_body
 from voodoo_cli.tracking.loss import LossMonitor, frame_is_bad
 from voodoo_cli.tracking.predict import predict
 from voodoo_cli.tracking.settings import TrackerSettings
@@ -26,6 +29,7 @@ from voodoo_cli.tracking.types import STAGES, STEP_STAGES, FrameResult, FrameTim
 __all__ = ["Tracker"]
 
 _HISTORY = 3
+_HEADING_TIE = 0.03  # initialisation fits whose scores are within 3 % of the best are a tie (front / back)
 
 
 class Tracker:
@@ -46,17 +50,26 @@ class Tracker:
         self.settings = settings
         self.up_fixed = np.asarray(up_fixed, dtype=float) / np.linalg.norm(up_fixed)
         self.clock = clock
+        self._base_body = body  # as given: every (re)initialisation scales this one to the person
         self._set_body(body)
         self._history: list[tuple[int, np.ndarray]] = []
         self._poses: np.ndarray | None = None
+        self._good_poses: np.ndarray | None = None  # the last frame's poses that fitted well
+        self.init_score = None  # FitScore of the last (re)initialisation's chosen hypothesis
+        self.last_fit = None  # FitScore of the last frame's final poses (support)
         self._lost = False
         self._floor: float | None = None  # floor height along up_fixed, found when (re)initialising
+        self._floor_contact: float | None = None  # the same when the floor itself was seen: the feet rest on it
         self._monitor = LossMonitor(settings.loss)
+        self._track_xyz: list[tuple[int, np.ndarray]] = []  # (stamp_ns, root position) of the recent frames
+        self._backwards = 0  # frames in a row in which the person seemed to walk backwards
 
     def _set_body(self, body: BodyModel) -> None:
         self.body = body
         self.tables: BodyTables = body_tables(body, self.settings)
         self._root = body.limb_names.index(body.root)
+        self._mirror = mirror_limbs(body.limb_names)
+        self._samples = surface_samples(self.tables.params)
         self._limb_of = body.limb_index()
         self._feature_of = {n: i for i, n in enumerate(self.tables.features.names)}
 
@@ -71,37 +84,59 @@ class Tracker:
         weights = np.asarray(measurements.point_weights, dtype=float)
         initialising = False
         reinit = False
+        if not points.shape[1] and init is None and (self._poses is None or self._lost):
+            # 2D-only (--sensors camera, docs/tracker.md "Fusion"): the depth camera, not fused, still finds
+            # the person and fits a (re)initialisation frame; every other frame sees the rays only
+            points = np.ascontiguousarray(np.asarray(measurements.init_points_xyz, dtype=float).reshape(-1, 3).T)
+            weights = np.ones(points.shape[1])
+        rays_only = not points.shape[1]
         if init is not None:
             start = np.stack([np.asarray(init[n], dtype=float) for n in self.body.limb_names])
             initialising = True
             self._history.clear()
         elif self._poses is None or self._lost:
-            found = find_person(points.T, self.up_fixed, s.init)
-            if found is None:
+            init_m = depth_only(measurements)  # a laser's single line of points does not find a person (features.py)
+            if init_m is measurements:
+                start = self._initialise(points, weights, measurements)
+            else:
+                start = self._initialise(np.ascontiguousarray(init_m.points_xyz.T), init_m.point_weights, init_m)
+            if start is None:
                 return self._lost_result(stamp_ns, t_start)
-            placement = place_body(self.body, found[0], found[1], self.up_fixed, s.init)
-            self._set_body(placement.body)
-            start = placement.limb2fixed
             initialising = True
             reinit = self._lost
         else:
-            start = predict(self._history, stamp_ns, s.prediction.mode, s.prediction.gain,
-                            s.prediction.max_gap_frames, self._root)  # fmt: skip
+            # without 3D data nothing would correct a wrong prediction: a rays-only frame starts where the last ended
+            start = None if rays_only else predict(self._history, stamp_ns, s.prediction.mode, s.prediction.gain,
+                                                   s.prediction.max_gap_frames, self._root,
+                                                   s.prediction.max_speed_mps)  # fmt: skip
             if start is None:
                 start = self._poses
 
-        if initialising and points.shape[1]:
+        if init is not None and points.shape[1]:
             # the floor: the lowest points along up (kept until the next initialisation)
-            self._floor = float(np.percentile(self.up_fixed @ points, 1.0))
+            self._floor, seen = estimate_floor(points.T, self.up_fixed)
+            self._floor_contact = self._floor if seen else None
         frame, counts, seconds = self.prepare_frame(points, weights, measurements, start)
 
         result = run_icp(
             start, frame, self.tables, s, s.icp.init_steps if initialising else s.icp.max_steps, self.clock
         )
         poses = result.limb2fixed
-        status = self._update_status(
-            frame_is_bad(s.loss, counts[0], result.inlier_ratio, result.residual_m), initialising, reinit
-        )
+        support = self._support(points, poses)
+        bad = frame_is_bad(s.loss, counts[0], result.inlier_ratio, result.residual_m, support)
+        if rays_only:  # 2D-only: lost when no feature could be associated
+            bad = result.n_rays == 0
+        status = self._update_status(bad, initialising, reinit)
+        if status == "tracking" and not initialising and self._implausible_jump(int(stamp_ns), poses):
+            # no person moves like that between two frames: the person jumped in the data or the model was
+            # carried off; lose the track at once and find the person again
+            status, bad = "lost", True
+            self._lost = True
+            self._history.clear()
+        if not bad:
+            self._good_poses = poses
+        if status == "tracking" and not rays_only:  # (a 2D-only track's root drifts: no heading from it)
+            poses = self._check_heading(int(stamp_ns), poses)
         if status != "lost":
             self._history = [*self._history[-(_HISTORY - 1) :], (int(stamp_ns), poses)]
         self._poses = poses
@@ -134,6 +169,11 @@ class Tracker:
         w = weights[in_body]
         t1 = self.clock()
         li, pi, dist = candidate_pairs(pts, start, self.tables.params, s.limb_boxes.enlargement_m)
+        if measurements.sensor_limbs and pi.size:  # e.g. laser points: lower legs only (features.py)
+            ok = sensor_limb_rows(measurements.sensor_names, measurements.sensor_limbs, self.body.limb_names,
+                                  np.asarray(measurements.point_sensor)[in_body][pi], li)  # fmt: skip
+            if ok is not None:
+                li, pi, dist = li[ok], pi[ok], dist[ok]
         groups = PointGroups(pi)
         n_assigned = int(resolve_overlap(dist, li, groups, s.limb_boxes.overlap_policy, self.tables.adjacency,
                                          s.limb_boxes.share_margin_m).sum())  # fmt: skip
@@ -154,6 +194,136 @@ class Tracker:
         t3 = self.clock()
         counts = (int(in_body.sum()), n_assigned, int(kept.sum()))
         return frame, counts, {"body_box": t1 - t0, "limb_boxes": t2 - t1, "downsampling": t3 - t2}
+
+    # --- initialisation -----------------------------------------------------------------------
+    def _initialise(self, points: np.ndarray, weights: np.ndarray, measurements: Measurements) -> np.ndarray | None:
+        """Start poses (L, 4, 4) for a first or re-initialised frame, or None when no person is found.
+
+        The person's cluster gets the rest model at every heading hypothesis, each fitted by a few ICP
+        steps and scored by `fit_quality.fit_score` (points -> model and the model's visible surface ->
+        view); the best one starts the frame's `init_steps`. The first initialisation scales the body to
+        the person's height; a re-initialisation keeps the body, prefers the cluster nearest to where the
+        person was, and adds two hypotheses: the last good pose moved onto the cluster (a person who
+        jumped or came back usually still stands the same way) and the last heading. A cluster cut by the
+        side of the view, or a best fit scoring worse than `init.max_score_m`, is no start: the frame is
+        lost and the next one tries again.
+        """
+        s = self.settings
+        first = self._good_poses is None
+        last_root = None if first else self._good_poses[self._root]
+        person = find_person(points.T, self.up_fixed, s.init, None if first else last_root[:3, 3])
+        if person is None or person.at_view_edge:
+            return None
+        self._floor = person.floor
+        self._floor_contact = person.floor if person.floor_seen else None
+        body = self._base_body if first else self.body
+        placement = place_body(body, person.points_xyz, person.floor, self.up_fixed, s.init,
+                               floor_seen=person.floor_seen, scale=first)  # fmt: skip
+        self._set_body(placement.body)
+        yaws = list(heading_hypotheses(s.init))
+        starts = [
+            place_body(self.body, person.points_xyz, person.floor, self.up_fixed, s.init, yaw_rad=yaw,
+                       floor_seen=person.floor_seen, scale=False).limb2fixed
+            for yaw in yaws
+        ]  # fmt: skip
+        ref = 0.0  # prefer facing the sensor, or the last heading
+        if not first:
+            ref = self._yaw_of(last_root, placement.body2fixed)
+            if len(yaws) > 1:
+                starts.append(place_body(self.body, person.points_xyz, person.floor, self.up_fixed, s.init,
+                                         yaw_rad=ref, floor_seen=person.floor_seen, scale=False).limb2fixed)
+            moved = self._good_poses.copy()
+            shift = placement.body2fixed[:3, 3] - last_root[:3, 3]
+            moved[:, :3, 3] += shift - (shift @ self.up_fixed) * self.up_fixed
+            starts.append(moved)
+        B = horizontal_basis(self.up_fixed)
+        cluster = np.ascontiguousarray(person.points_xyz[:: max(1, len(person.points_xyz) // 600)].T)
+        view = ViewGrid(points, B)
+        fitted, scores = [], []
+        for start in starts:
+            frame, _, _ = self.prepare_frame(points, weights, measurements, start)
+            fitted.append(run_icp(start, frame, self.tables, s, s.init.hypothesis_steps, self.clock).limb2fixed)
+            scores.append(fit_score(cluster, view, fitted[-1], self.tables.params, self._samples, s.init.score_tau_m))
+        # Depth alone hardly tells a person's front from their back (the fits of yaw and yaw + 180 degrees
+        # score within a millimetre): among the near-best fits take the one facing the sensor the most, or
+        # on a re-initialisation the one closest to the last track's heading. Walking then settles the
+        # rest (`_check_heading`).
+        total = np.array([sc.total_m for sc in scores])
+        near_best = np.flatnonzero(total <= total.min() * (1.0 + _HEADING_TIE))
+        agree = [np.cos(self._yaw_of(fitted[i][self._root], placement.body2fixed) - ref) for i in near_best]
+        best = int(near_best[int(np.argmax(agree))])
+        self.init_score = scores[best]
+        if total[best] > s.init.max_score_m or scores[best].support < s.loss.min_support:
+            return None
+        return fitted[best]
+
+    def _check_heading(self, stamp_ns: int, poses: np.ndarray) -> np.ndarray:
+        """Turn the model's front to the back when the person walks backwards (DESIGN.md: front and back
+        look alike to a depth sensor; people walk forwards).
+
+        Over the last `heading.window_s`, when the root moved faster than `heading.min_speed_mps` and the
+        body's forward axis points against the motion (cosine below `-heading.min_cosine`) in
+        `heading.frames` frames in a row, the model is relabelled: left and right limbs swap poses and
+        every limb turns 180 degrees about its own axis. Every surface stays where it was (the fit to the
+        data is unchanged), only front and back, left and right are exchanged.
+        """
+        h = self.settings.heading
+        up = self.up_fixed
+        root_xyz = poses[self._root, :3, 3]
+        self._track_xyz.append((stamp_ns, root_xyz.copy()))
+        while self._track_xyz and stamp_ns - self._track_xyz[0][0] > h.window_s * 1e9:
+            self._track_xyz.pop(0)
+        t0, p0 = self._track_xyz[0]
+        dt = (stamp_ns - t0) * 1e-9
+        if dt < 0.5 * h.window_s or h.frames <= 0:
+            return poses
+        v = (root_xyz - p0) / dt
+        v -= (v @ up) * up
+        speed = float(np.linalg.norm(v))
+        fwd = poses[self._root, :3, 0] - (poses[self._root, :3, 0] @ up) * up
+        fwd /= max(np.linalg.norm(fwd), 1e-9)
+        backwards = speed > h.min_speed_mps and fwd @ v / speed < -h.min_cosine
+        self._backwards = self._backwards + 1 if backwards else 0
+        if self._backwards < h.frames:
+            return poses
+        self._backwards = 0
+        self._track_xyz.clear()
+        # the previous frames too, or the prediction would extrapolate the half turn
+        self._history = [(t, turn_around(p, self._mirror)) for t, p in self._history]
+        return turn_around(poses, self._mirror)
+
+    def _implausible_jump(self, stamp_ns: int, poses: np.ndarray) -> bool:
+        """The root moved faster than `loss.max_speed_mps` since the last frame."""
+        limit = self.settings.loss.max_speed_mps
+        if limit <= 0 or not self._history:
+            return False
+        t_last, last = self._history[-1]
+        dt = (stamp_ns - t_last) * 1e-9
+        # (stamps less than a millisecond apart are frame numbers, not times: no speed to judge)
+        return bool(dt >= 1e-3 and np.linalg.norm(poses[self._root, :3, 3] - last[self._root, :3, 3]) > limit * dt)
+
+    def _support(self, points: np.ndarray, poses: np.ndarray) -> float:
+        """Fraction of the model's visible surface that the sensor saw where the model is (0..1).
+
+        Low when the person left (the model stands on nothing), jumped away or walked out of the view.
+        Looks at the points (3, N) in the body box at the final poses only.
+        """
+        s = self.settings
+        near = points[:, body_box_mask(points, poses, self.tables.params, s.body_box.enlargement_m)]
+        if near.shape[1] == 0:
+            self.last_fit = None
+            return 0.0
+        view = ViewGrid(near, horizontal_basis(self.up_fixed))
+        self.last_fit = fit_score(np.zeros((3, 0)), view, poses, self.tables.params, self._samples,
+                                  s.init.score_tau_m)  # fmt: skip
+        return self.last_fit.support
+
+    def _yaw_of(self, limb2fixed: np.ndarray, facing2fixed: np.ndarray) -> float:
+        """Heading (rad, about up) of a root pose relative to a body frame facing the sensor."""
+        rest = self.body.rest_limb2body()[self.body.root]
+        body2fixed = limb2fixed @ np.linalg.inv(rest)
+        fwd, ref = body2fixed[:3, 0], facing2fixed[:3, 0]
+        return float(np.arctan2(self.up_fixed @ np.cross(ref, fwd), ref @ fwd))
 
     # --- helpers --------------------------------------------------------------------------------
     def _frame_inputs(
@@ -181,9 +351,13 @@ class Tracker:
             ray_dirs=np.asarray(m.ray_directions_xyz, dtype=float).reshape(-1, 3),
             ray_features=tuple(m.ray_features),
             ray_weights=np.asarray(m.ray_weights, dtype=float),
+            ray_ranges=None if m.ray_ranges_m is None else np.asarray(m.ray_ranges_m, dtype=float),
+            range_tolerance_m=float(m.range_tolerance_m),
             p2p_points=np.ascontiguousarray(lab_xyz[on_feature].T),
             p2p_feature=p2p_feature,
             p2p_weight=lab_w[on_feature],
+            floor=self._floor_contact,
+            up=self.up_fixed,
         )
 
     def _update_status(self, bad: bool, initialising: bool, reinit: bool) -> str:

@@ -1,0 +1,97 @@
+"""The evaluation harness (evaluation/run_matrix.py) plans what issue 4 asks for and writes its tables."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def matrix():
+    spec = importlib.util.spec_from_file_location("run_matrix", REPO / "evaluation" / "run_matrix.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["run_matrix"] = module  # dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize("quick", [False, True])
+def test_plan_covers_the_issue(matrix, quick):
+    plan = matrix.build_plan(quick=quick, sensors=None, calibrate=False, with_bvh=True)
+    again = matrix.build_plan(quick=quick, sensors=None, calibrate=False, with_bvh=True)
+    assert plan.logs == again.logs  # deterministic, seeds included
+    seeds = [log.seed for log in plan.logs.values()]
+    assert len(set(seeds)) == len(seeds)
+    motions = {run.log.motion for run in plan.accuracy}
+    if not quick:
+        assert motions == {"bow", "wave", "walk", "cmu_walk", "cmu_hop", "meredith_walk"}
+    for run in plan.accuracy:
+        log = run.log
+        assert 1.575 - 1e-9 <= log.height_m <= 1.925 + 1e-9  # +-10 % of 1.75 m
+        assert 0.8 <= log.girth <= 1.2
+        assert 2.0 <= log.distance_m <= 4.0
+        base = matrix.MOTIONS[log.motion][1]
+        assert abs(log.yaw_deg - base) <= 30.0
+    assert [label for label, _ in plan.fusion[:3]] == ["3D only", "2D only", "3D + 2D"]
+    assert [run.sensors for _, run in plan.fusion[:3]] == ["tof", "camera", "tof,camera"]
+    for without, with_ in plan.calibration:
+        assert not without.calibrate and with_.calibrate
+        assert abs(with_.log.height_m / 1.75 - 1) >= 0.1 - 1e-9
+    for without, with_ in plan.laser:
+        assert "laser" not in without.sensors and "laser" in with_.sensors
+    # the motion-capture logs: accuracy on the stretch in view, and the whole log besides
+    assert all(run.in_view_only == run.log.needs_bvh for run in plan.accuracy)
+    assert {whole.log.name for whole, _ in plan.whole} == {r.log.name for r in plan.accuracy if r.log.needs_bvh}
+    kinds = {e.split(":")[0] for run in plan.recovery for e in run.log.events}
+    assert kinds == {"leave", "jump"}
+    # every run's log is planned; the 2D-only run starts from the fused run, which is planned too
+    keys = {r.key for r in plan.runs(matrix.TABLES)}
+    assert all(r.init_from.key in keys for r in plan.runs(matrix.TABLES) if r.init_from)
+
+
+def test_simulate_arguments(matrix):
+    plan = matrix.build_plan(quick=False, sensors=None, calibrate=False, with_bvh=True)
+    args = plan.logs["cmu_walk-A"].simulate_args(Path("x.mcap"))
+    assert args[:2] == ["simulate", "--bvh"] and args[2].endswith("cmu_131_01_walk.bvh")
+    assert "--duration" not in args  # the whole file
+    assert args[args.index("--yaw") + 1] == "120"
+    assert args[-2:] == ["-o", "x.mcap"]
+    leave = next(r.log for r in plan.recovery if "leave" in r.log.events[0])
+    assert "--event" in leave.simulate_args(Path("y.mcap"))
+
+
+def _fake_eval(mean_mm, n=10, tracked=100.0):
+    stats = {"mean_mm": mean_mm, "median_mm": mean_mm, "max_mm": 2 * mean_mm, "within_10cm_pct": 99.0, "n": n}
+    joints = ["r_radiocarpal", "l_radiocarpal", "l_knee", "skullbase"]
+    return {"poses": "work/tracks/x/y/x.poses.jsonl", "pose_frames": 10, "mean_error_mm": mean_mm,
+            "median_error_mm": mean_mm, "max_error_mm": 2 * mean_mm, "within_10cm_pct": 99.0, "tracked_pct": tracked,
+            "per_joint": {j: dict(stats) for j in joints},
+            "per_group": {g: dict(stats) for g in ("torso/head", "arms", "legs")}}
+
+
+def test_tables_from_fake_results(matrix, tmp_path):
+    plan = matrix.build_plan(quick=True, sensors=None, calibrate=False, with_bvh=True)
+    results = {}
+    for k, run in enumerate(plan.runs(matrix.TABLES)):
+        in_view = {**_fake_eval(30.0 + k), "all_frames": 12, "out_of_view_frames": 2, "out_of_view_lost_pct": 50.0}
+        results[run.key] = {"run": run, "eval": _fake_eval(30.0 + k), "in_view": in_view, "warnings": [],
+                            "commands": [], "header": {"stature_m": 1.75, "torso_half_width_m": 0.17,
+                                                       "calibration": None}}
+        if run.log.events:
+            results[run.key]["recovery"] = [{"event": "leave", "event_start_s": 1.0, "reference_s": 2.0,
+                                             "frames_lost": 3, "lost_detected": True, "first_lost_s": 1.2,
+                                             "reinitialised_s": 2.1, "recovered_s": 2.4, "recovery_s": 0.4,
+                                             "error_after_mm": 40.0, "error_at_1s_mm": 35.0}]
+    path = matrix.write_results(plan, results, matrix.TABLES, tmp_path, ["--quick"], ["$ voodoo simulate ..."])
+    text = path.read_text()
+    for title in ("## Accuracy per log", "## Fusion", "## Laser", "## Shape calibration", "## Recovery",
+                  "| mean joint error |", "3D only", "2D only", "3D + 2D", "| cmu_walk-B | 10 / 12 |"):
+        assert title in text
+    for name in matrix.TABLES:
+        rows = (tmp_path / f"{name}.csv").read_text().splitlines()
+        assert len(rows) >= 2

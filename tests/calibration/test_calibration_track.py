@@ -1,0 +1,99 @@
+"""`voodoo track --calibrate` end to end on a short generated log of a small, thin person (1.55 m, girth 0.8).
+
+One log (2 s of `wave`: the right arm rises and starts waving), tracked once without calibration (library)
+and once with it (the real command, as a subprocess); both scored against the log's ground truth.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from voodoo_cli.evaluation import evaluate
+from voodoo_cli.model import body_from_json
+from voodoo_cli.outputs.poses import read_pose_sequence
+from voodoo_cli.pipeline import track_log
+from voodoo_cli.pipeline_config import TrackOptions, resolve
+from voodoo_cli.sim import SimOptions, simulate_log
+
+CALIBRATION = ["--set", "calibration.window_s=1.5", "--set", "calibration.max_frames=8"]
+
+
+@pytest.fixture(scope="module")
+def small_person(tmp_path_factory):
+    """(log, poses without calibration, poses with calibration)."""
+    root = tmp_path_factory.mktemp("calibration")
+    log = root / "small.mcap"
+    simulate_log(log, SimOptions(motion="wave", duration_s=2.0, height_m=1.55, girth_scale=0.8, seed=4,
+                                 laser_rate_hz=15.0))  # fmt: skip
+    plain = track_log(log, root / "plain", TrackOptions())
+    done = subprocess.run(
+        [sys.executable, "-m", "voodoo_cli.cli", "track", str(log), "-o", str(root / "calibrated"), "--calibrate",
+         "-q", *CALIBRATION],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    return log, plain.poses_path, root / "calibrated" / "small.poses.jsonl"
+
+
+def test_calibration_lowers_the_error_of_a_smaller_thinner_person(small_person):
+    log, plain, calibrated = small_person
+    before = evaluate(plain, log)
+    after = evaluate(calibrated, log)
+    mean_before = float(np.nanmean(before.errors_mm))
+    mean_after = float(np.nanmean(after.errors_mm))
+    assert mean_after < mean_before - 1.5, (mean_before, mean_after)  # measured: 29.0 -> 24.8 mm
+
+
+def test_the_fitted_sizes_are_in_the_header(small_person):
+    _, _, calibrated = small_person
+    sequence = read_pose_sequence(calibrated)
+    header = sequence.header
+    body = body_from_json(header["body_model"], "<poses header>")  # the schema checks it
+    report = header["calibration"]
+    assert report["status"] == "calibrated" and report["frames_used"]
+    assert header["tracker_settings"]["init"]["scale_to_height"] is False  # the sizes are the calibration's
+    for name, limb in report["limbs"].items():
+        assert limb["fitted"]["length_m"] == pytest.approx(body.limb(name).length_m, abs=1e-4)
+        assert set(limb["default"]) == {"bottom_radii_m", "top_radii_m", "length_m"}
+    assert report["scale"] < 0.95  # a 1.55 m person against the 1.75 m body model
+    assert report["residual_m"]["after"] <= report["residual_m"]["before"]
+    first = json.loads(calibrated.read_text().splitlines()[1])
+    for name, limb in first["limbs"].items():  # every frame carries the calibrated sizes
+        assert limb["length_m"] == pytest.approx(body.limb(name).length_m, abs=1e-5)
+
+
+def test_the_rerun_fingerprint_includes_calibration():
+    identity = {"size_bytes": 1, "mtime_ns": 2}
+    plain = resolve(TrackOptions()).settings_sha256(identity)
+    calibrating = resolve(TrackOptions(calibrate=True)).settings_sha256(identity)
+    other = resolve(TrackOptions(calibrate=True, overrides=(("calibration.window_s", "2"),))).settings_sha256(identity)
+    assert len({plain, calibrating, other}) == 3
+    unused = resolve(TrackOptions(overrides=(("calibration.window_s", "2"),)))
+    assert unused.settings_sha256(identity) == plain
+    assert any("--calibrate is not" in w for w in unused.warnings)
+
+
+def test_bad_calibration_settings_are_a_config_error(tmp_path):
+    done = subprocess.run(
+        [sys.executable, "-m", "voodoo_cli.cli", "track", str(tmp_path / "none.mcap"), "--calibrate",
+         "--set", "calibration.iterations=0"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert done.returncode == 4
+    assert "calibration" in done.stderr and "iterations" in done.stderr
+
+
+def test_too_short_a_window_tracks_with_the_body_models_sizes(small_person, tmp_path):
+    log, _, _ = small_person
+    options = TrackOptions(calibrate=True, overrides=(("calibration.window_s", "0.1"),))
+    report = track_log(log, tmp_path, options)
+    assert report.status == "tracked"
+    assert any("--calibrate: the calibration window holds 2 frames" in w for w in report.warnings)
+    header = read_pose_sequence(report.poses_path).header
+    assert header["calibration"]["status"] == "failed" and "at least 3" in header["calibration"]["reason"]
+    assert header["body_model"]["name"] == "default-human"

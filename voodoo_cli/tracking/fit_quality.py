@@ -1,0 +1,130 @@
+"""How well a posed body explains a depth view: the score that picks among initialisation hypotheses.
+
+ICP's own residual only looks from the data to the model, and only at the points it matched: a model
+placed facing the sensor on a person seen in profile explains every point of the person (the arms take
+the torso's sides) while its shoulders stick out into empty space. The score therefore has two halves,
+both truncated at `tau_m` so that a few far points do not dominate:
+
+- data -> model: every point of the person's cluster to the nearest limb surface (all limbs);
+- model -> data: the model's surface that faces the sensor, compared with what the sensor saw in the same
+  direction. The view is a grid over azimuth (about the up axis, from the sensor at the fixed frame's
+  origin) and height, holding the nearest measured horizontal range per cell. A model sample whose cell
+  holds nothing nearer than the sample itself should have been seen: it costs its range difference
+  (up to `tau_m`; a cell seen *behind* the sample, i.e. seen through the model, costs `tau_m`). A cell
+  seen well in front of the sample occludes it (no cost); an empty cell says nothing (no cost).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from voodoo_cli.tracking.boxes import PointGroups, candidate_pairs
+
+__all__ = ["FitScore", "ViewGrid", "fit_score", "surface_samples"]
+
+_AZIMUTH_BIN_RAD = np.deg2rad(0.75)
+_HEIGHT_BIN_M = 0.04
+_OCCLUSION_M = 0.08  # a measurement this much nearer than a model sample hides it
+
+
+@dataclass(frozen=True)
+class FitScore:
+    data_to_model_m: float  # RMS of the truncated point -> nearest surface distances
+    model_to_data_m: float  # RMS of the truncated model -> view costs of the visible model samples
+    n_model_samples: int  # model samples that were compared (not occluded, cell not empty)
+    support: float  # of the visible model samples not hidden by a nearer measurement, those seen within tau_m
+
+    @property
+    def total_m(self) -> float:
+        return float(np.hypot(self.data_to_model_m, self.model_to_data_m))
+
+
+class ViewGrid:
+    """Nearest horizontal range per (azimuth, height) cell of a set of points (3, N), fixed frame."""
+
+    def __init__(self, points: np.ndarray, basis: np.ndarray) -> None:
+        self.basis = basis  # (3, 3) rows: two horizontal unit vectors and up
+        az, rng, h = self._polar(points)
+        self.az0 = float(az.min()) if az.size else 0.0
+        self.h0 = float(h.min()) if h.size else 0.0
+        ia, ih = self._cells(az, h)
+        self.shape = (int(ia.max()) + 2 if ia.size else 1, int(ih.max()) + 2 if ih.size else 1)
+        self.nearest = np.full(self.shape, np.inf)
+        np.minimum.at(self.nearest, (ia, ih), rng)
+
+    def _polar(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        local = self.basis @ points
+        return np.arctan2(local[1], local[0]), np.hypot(local[0], local[1]), local[2]
+
+    def _cells(self, az: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return (np.floor((az - self.az0) / _AZIMUTH_BIN_RAD).astype(np.int64),
+                np.floor((h - self.h0) / _HEIGHT_BIN_M).astype(np.int64))  # fmt: skip
+
+    def seen_range(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(range of each point (N,), nearest measured range in its cell (N,), inf where empty/outside)."""
+        az, rng, h = self._polar(points)
+        ia, ih = self._cells(az, h)
+        inside = (ia >= 0) & (ia < self.shape[0]) & (ih >= 0) & (ih < self.shape[1])
+        seen = np.full(rng.shape, np.inf)
+        seen[inside] = self.nearest[ia[inside], ih[inside]]
+        return rng, seen
+
+
+def surface_samples(params: np.ndarray, n_around: int = 12, n_along: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """Side samples of every limb: points (L, S, 3) and outward horizontal-ish normals (L, S, 3), limb frames."""
+    theta = np.linspace(0.0, 2.0 * np.pi, n_around, endpoint=False)
+    u = (np.arange(n_along) + 0.5) / n_along
+    a = params[:, None, 0] + (params[:, None, 2] - params[:, None, 0]) * u  # (L, n_along)
+    b = params[:, None, 1] + (params[:, None, 3] - params[:, None, 1]) * u
+    c, s = np.cos(theta), np.sin(theta)
+    x = a[:, :, None] * c
+    y = b[:, :, None] * s
+    z = np.broadcast_to((u * params[:, 4:5])[:, :, None], x.shape)
+    pts = np.stack([x, y, z], axis=-1).reshape(len(params), -1, 3)
+    nx = b[:, :, None] * c  # the cross-section ellipse's outward normal (b cos t, a sin t)
+    ny = a[:, :, None] * s
+    n = np.stack([nx, ny, np.zeros_like(nx)], axis=-1).reshape(len(params), -1, 3)
+    n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
+    return pts, n
+
+
+def fit_score(
+    cluster: np.ndarray,
+    view: ViewGrid,
+    limb2fixed: np.ndarray,
+    params: np.ndarray,
+    samples: tuple[np.ndarray, np.ndarray],
+    tau_m: float,
+) -> FitScore:
+    """Score the poses (L, 4, 4) against the person's points `cluster` (3, K) and the whole `view`.
+
+    `samples` from `surface_samples(params)`. Lower is better; both halves are in metres.
+    """
+    if cluster.shape[1]:
+        _, pi, d = candidate_pairs(cluster, limb2fixed, params, tau_m)
+        nearest = np.full(cluster.shape[1], tau_m)
+        if pi.size:
+            groups = PointGroups(pi)
+            nearest[pi[groups.order][groups.starts]] = np.minimum.reduceat(d[groups.order], groups.starts)
+        d2m = float(np.sqrt(np.mean(np.minimum(nearest, tau_m) ** 2)))
+    else:
+        d2m = float(tau_m)
+    pts, normals = samples
+    R = limb2fixed[:, :3, :3]
+    world = np.einsum("lij,lsj->lsi", R, pts) + limb2fixed[:, None, :3, 3]  # (L, S, 3)
+    wn = np.einsum("lij,lsj->lsi", R, normals)
+    world = world.reshape(-1, 3)
+    wn = wn.reshape(-1, 3)
+    up = view.basis[2]
+    horizontal = world - np.outer(world @ up, up)
+    facing = np.einsum("ij,ij->i", wn, horizontal) < 0.0  # the normal points back towards the sensor
+    rng, seen = view.seen_range(world[facing].T)
+    unhidden = seen > rng - _OCCLUSION_M  # includes empty cells (inf): nothing there, or outside the view
+    compared = np.isfinite(seen) & unhidden
+    cost = np.minimum(np.abs(rng[compared] - seen[compared]), tau_m)
+    m2d = float(np.sqrt(np.mean(cost**2))) if cost.size else float(tau_m)
+    n_unhidden = int(np.count_nonzero(unhidden))
+    support = float(np.count_nonzero(compared & (seen < rng + tau_m)) / n_unhidden) if n_unhidden else 0.0
+    return FitScore(d2m, m2d, int(cost.size), support)
