@@ -235,7 +235,7 @@ from voodoo_cli.convert import FORMATS as _CONVERT_FORMATS  # noqa: E402  (light
 @click.argument("poses", type=click.Path(path_type=Path, dir_okay=False))
 @click.option("--to", "to", required=True, type=click.Choice(list(_CONVERT_FORMATS)), help="Output format.")
 @click.option("-o", "--output", type=click.Path(path_type=Path, dir_okay=False), default=None,
-              help="Output file [default: beside POSES, NAME.x3d / .bvh / .mcap / .tum / .joints.csv].")
+              help="Output file [default: beside POSES, NAME.x3d / .bvh / .mcap / .tum / .joints.csv / .ply].")
 @click.option("--frame", type=click.IntRange(min=0), default=None,
               help="Export only the frame with this index (H-Anim: a static pose).")
 @click.option("--with-points", "with_points", type=click.Path(path_type=Path, dir_okay=False), default=None,
@@ -250,12 +250,14 @@ def convert_command(poses: Path, to: str, output: Path | None, frame: int | None
       mcap   Foxglove: SceneUpdate cylinders/spheres, FrameTransforms, --with-points LOG
       tum    root trajectory, TUM RGB-D format (timestamp tx ty tz qx qy qz qw)
       csv    one row per frame and joint (frame,t_ns,status,joint,x_m,y_m,z_m)
+      ply    the fitted body of one frame as a coloured mesh (-o x.obj/.glb/.stl too)
 
     \b
     Examples:
       voodoo convert out/wave.poses.jsonl --to hanim -o wave.x3d
       voodoo convert out/wave.poses.jsonl --to hanim --frame 10 -o wave-10.x3d
       voodoo convert out/wave.poses.jsonl --to mcap --with-points sample_logs/wave.mcap
+      voodoo convert out/wave.poses.jsonl --to ply --frame 40 -o wave-40.ply
     """
     from voodoo_cli.convert import convert
 

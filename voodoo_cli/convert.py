@@ -21,8 +21,17 @@ FORMATS: dict[str, str] = {
     "mcap": "Foxglove MCAP: SceneUpdate cylinders and spheres, FrameTransforms, optionally the log's points",
     "tum": "TUM RGB-D trajectory of the root: timestamp tx ty tz qx qy qz qw per line",
     "csv": "one row per frame and joint: frame,t_ns,status,joint,x_m,y_m,z_m",
+    "ply": "the fitted body of one frame (--frame N, default the first) as a coloured triangle mesh (open3d; "
+    "-o NAME.obj/.glb/.stl for other mesh types)",
 }
-EXTENSIONS: dict[str, str] = {"hanim": ".x3d", "bvh": ".bvh", "mcap": ".mcap", "tum": ".tum", "csv": ".joints.csv"}
+EXTENSIONS: dict[str, str] = {
+    "hanim": ".x3d",
+    "bvh": ".bvh",
+    "mcap": ".mcap",
+    "tum": ".tum",
+    "csv": ".joints.csv",
+    "ply": ".ply",
+}
 
 
 @dataclass(frozen=True)
@@ -87,6 +96,12 @@ def convert(
 
         written = write_mcap(seq, target, positions, with_points=with_points)
         detail = f"{written.point_clouds} point clouds" if with_points is not None else "no points"
+    elif to == "ply":
+        from voodoo_cli.outputs.mesh import write_mesh
+
+        positions = positions[:1]  # a mesh file holds one pose
+        vertices, triangles = write_mesh(seq, target, positions[0])
+        detail = f"frame {seq.frames[positions[0]].index}, {vertices} vertices, {triangles} triangles"
     elif to == "tum":
         from voodoo_cli.outputs.tables import write_tum
 

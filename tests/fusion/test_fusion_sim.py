@@ -82,5 +82,5 @@ def test_laser_lowers_the_leg_error_of_a_close_person(tmp_path):
                                  camera_rate_hz=10.0, jpeg_quality=70))  # fmt: skip
     r = {s: _track(log, tmp_path, s) for s in ("tof", "tof,laser")}
     legs = {s: rep.per_group["legs"].mean_mm for s, rep in r.items()}
-    assert legs["tof,laser"] < 0.97 * legs["tof"], legs  # measured 38.5 vs 42.3 mm
+    assert legs["tof,laser"] < 0.95 * legs["tof"], legs  # measured 36.4 vs 42.3 mm
     assert r["tof,laser"].tracked_pct == 100.0

@@ -27,8 +27,8 @@ def _shipped_weights() -> dict[str, float]:
 
 # One source: the "weights" of the shipped `voodoo_cli/data/sensor-settings.json` (docs/sensors.md).
 # Paper section 7: 3D points w = 1.0, face tracker w = 30, hand tracker w = 20. Laser and stereo are
-# ours: a SICK beam (about 1 cm) is more accurate than a ToF pixel (several cm at 3 m), so it counts
-# twice; stereo slightly below ToF (paper section 6). Keys: tof, stereo, laser, face, hand, keypoint.
+# ours: a SICK beam (about 1 cm) is more accurate than a ToF pixel (several cm at 3 m): 1/sigma^2 makes it
+# about 4 ToF points; stereo slightly below ToF (paper section 6). Keys: tof, stereo, laser, face, hand, keypoint.
 DEFAULT_WEIGHTS: dict[str, float] = _shipped_weights()
 
 

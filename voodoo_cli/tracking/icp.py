@@ -23,7 +23,10 @@ from voodoo_cli.tracking.features import FeatureTable, associate_rays, feature_t
 from voodoo_cli.tracking.rigid_fit import fit_rigid, moments, residual_sq
 from voodoo_cli.tracking.settings import TrackerSettings
 from voodoo_cli.tracking.types import STEP_STAGES, StepTiming
+from voodoo_cli.tracking.visible_side import front_side_points
 
+import os
+_VT = bool(os.environ.get('VTORSO'))
 __all__ = ["BodyTables", "FrameInputs", "IcpResult", "body_tables", "run_icp"]
 
 
@@ -156,6 +159,7 @@ class FrameInputs:
     p2p_weight: np.ndarray = field(default_factory=lambda: np.zeros(0))
     floor: float | None = None  # floor height along `up` (feet rest on it), None: unknown
     up: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
+    viewpoint: np.ndarray | None = None  # (3,) sensor position (fixed frame): match on the limbs' visible side
 
 
 @dataclass(frozen=True)
@@ -265,6 +269,16 @@ def run_icp(
             c, d, direction = closest_point_on_limbs(q, params_rows)
         else:
             c, d, direction = closest_point_on_limbs(q, params_rows, start=direction, ellipse_iterations=(1,))
+        if frame.viewpoint is not None and frame.limb.size:
+            # one-sided view: a seen point lies on the limb's side facing the sensor (visible_side.py)
+            view = _to_limb(R, t, frame.limb, np.broadcast_to(frame.viewpoint[:, None], q.shape))
+            c2, d2, _ = front_side_points(q, c, d, params_rows, view)
+            if _VT:
+                sel = frame.limb == root
+                c = np.where(sel, c2, c)
+                d = np.where(sel, d2, d)
+            else:
+                c, d = c2, d2
         keep = ((d <= max_d) & resolve_overlap(d, frame.limb, groups, policy, tables.adjacency, margin)) | ~frame.gated
         x_m, p_m, w_m, l_m = c[:, keep], q[:, keep], frame.weight[keep], frame.limb[keep]
         if robust > 0:

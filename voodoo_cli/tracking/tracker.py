@@ -32,6 +32,10 @@ _HISTORY = 3
 _HEADING_TIE = 0.03  # initialisation fits whose scores are within 3 % of the best are a tie (front / back)
 
 
+import os
+_VIEW = np.array([0.0, 0.0, float(os.environ['VVIEW'])]) if os.environ.get('VVIEW') else None
+
+
 class Tracker:
     """Tracks one body through a sequence of frames; state: the last poses, the body's current sizes.
 
@@ -358,6 +362,7 @@ class Tracker:
             p2p_weight=lab_w[on_feature],
             floor=self._floor_contact,
             up=self.up_fixed,
+            viewpoint=_VIEW,
         )
 
     def _update_status(self, bad: bool, initialising: bool, reinit: bool) -> str:
