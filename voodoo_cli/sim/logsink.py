@@ -16,7 +16,7 @@ from typing import IO, Any
 
 import numpy as np
 
-from voodoo_cli.sim.msgdefs import msgdef_text
+from voodoo_cli.ingest.msgdefs import ros2_msgdef
 from voodoo_cli.sim.rig import CameraModel, LaserModel, StaticTransform
 
 __all__ = ["TOPICS", "TRUTH_SCHEMA_NAME", "TRUTH_TOPIC", "FoxgloveSink", "LogSink", "Ros2Sink", "open_sink"]
@@ -84,7 +84,7 @@ class Ros2Sink(LogSink):
     def _write(self, topic: str, datatype: str, message: dict, stamp_ns: int, log_ns: int) -> None:
         schema = self._schemas.get(datatype)
         if schema is None:
-            schema = self._schemas[datatype] = self._writer.register_msgdef(datatype, msgdef_text(datatype))
+            schema = self._schemas[datatype] = self._writer.register_msgdef(datatype, ros2_msgdef(datatype))
         self._writer.write_message(topic, schema, message, log_time=log_ns, publish_time=stamp_ns,
                                    sequence=self.counts[topic])
         self.counts[topic] += 1

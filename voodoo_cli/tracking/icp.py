@@ -25,8 +25,6 @@ from voodoo_cli.tracking.settings import TrackerSettings
 from voodoo_cli.tracking.types import STEP_STAGES, StepTiming
 from voodoo_cli.tracking.visible_side import front_side_points
 
-import os
-_VT = bool(os.environ.get('VTORSO'))
 __all__ = ["BodyTables", "FrameInputs", "IcpResult", "body_tables", "run_icp"]
 
 
@@ -272,13 +270,7 @@ def run_icp(
         if frame.viewpoint is not None and frame.limb.size:
             # one-sided view: a seen point lies on the limb's side facing the sensor (visible_side.py)
             view = _to_limb(R, t, frame.limb, np.broadcast_to(frame.viewpoint[:, None], q.shape))
-            c2, d2, _ = front_side_points(q, c, d, params_rows, view)
-            if _VT:
-                sel = frame.limb == root
-                c = np.where(sel, c2, c)
-                d = np.where(sel, d2, d)
-            else:
-                c, d = c2, d2
+            c, d, _ = front_side_points(q, c, d, params_rows, view)
         keep = ((d <= max_d) & resolve_overlap(d, frame.limb, groups, policy, tables.adjacency, margin)) | ~frame.gated
         x_m, p_m, w_m, l_m = c[:, keep], q[:, keep], frame.weight[keep], frame.limb[keep]
         if robust > 0:
@@ -379,13 +371,16 @@ def run_icp(
                 seconds=stage,
             )
         )
-        # paper 3.2 step 6: stop when this step no longer lowers the error by epsilon. Under sensor noise
-        # the error is flat near the optimum (a pose change of millimetres barely moves an RMS of 8 mm),
-        # so we also require that no limb moved more than min_motion_m (its points' largest shift)
-        angle = np.arccos(np.clip((np.trace(dR, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0))
-        motion = float(np.max(np.linalg.norm(dt, axis=1) + angle * tables.reach)) if L else 0.0
+        # paper 3.2 step 6: stop when this step no longer lowers the error by epsilon — relative to the
+        # error (the RMS sits at the sensor noise, 8-18 mm) — and no longer moves the model where the data
+        # are: the RMS shift of the measured model points, against the noise (residual). The largest shift
+        # of any limb never settled: a limb with 40 noisy points swings by 5-10 mm from step to step
+        # (docs/tracker.md "Speed"). The step that converged counts (it is in `steps`).
+        icp_s = settings.icp
+        shift = np.sqrt(residual_sq(moments(x_meas, x_meas, w_meas, l_meas, L), dR, dt).sum() / W) if W > 0 else 0.0
         if not np.isfinite(before) or (
-            before - residual < settings.icp.epsilon_m and motion < settings.icp.min_motion_m
+            before - residual < max(icp_s.epsilon_m, icp_s.relative_epsilon * before)
+            and shift < max(icp_s.min_motion_m, icp_s.motion_per_noise * residual)
         ):
             break
     return IcpResult(

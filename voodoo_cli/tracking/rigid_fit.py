@@ -11,27 +11,55 @@ flipping the smallest singular direction.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 __all__ = ["N_MOMENTS", "fit_rigid", "moments", "residual_sq"]
 
 N_MOMENTS = 18  # W, sum w x (3), sum w p (3), sum w x p^T (9, row-major), sum w |x|^2, sum w |p|^2
 
 
+@njit(cache=True, error_model="numpy")
+def _moments_kernel(x, p, w, limb, out):
+    """Accumulate the 18 moments of every row into out[limb[i]] (one pass over the rows, any row order)."""
+    for i in range(w.shape[0]):
+        m = out[limb[i]]
+        wi = w[i]
+        x0, x1, x2 = x[0, i], x[1, i], x[2, i]
+        p0, p1, p2 = p[0, i], p[1, i], p[2, i]
+        wx0, wx1, wx2 = wi * x0, wi * x1, wi * x2
+        wp0, wp1, wp2 = wi * p0, wi * p1, wi * p2
+        m[0] += wi
+        m[1] += wx0
+        m[2] += wx1
+        m[3] += wx2
+        m[4] += wp0
+        m[5] += wp1
+        m[6] += wp2
+        m[7] += wx0 * p0
+        m[8] += wx0 * p1
+        m[9] += wx0 * p2
+        m[10] += wx1 * p0
+        m[11] += wx1 * p1
+        m[12] += wx1 * p2
+        m[13] += wx2 * p0
+        m[14] += wx2 * p1
+        m[15] += wx2 * p2
+        m[16] += wx0 * x0 + wx1 * x1 + wx2 * x2
+        m[17] += wp0 * p0 + wp1 * p1 + wp2 * p2
+
+
 def moments(x: np.ndarray, p: np.ndarray, w: np.ndarray, limb: np.ndarray, n_limbs: int) -> np.ndarray:
-    """Per-limb weighted moments (L, 18) of x (3, N) -> p (3, N), weights w (N,), limb (N,) int."""
-    n = w.shape[0]
-    cols = np.empty((N_MOMENTS, n))
-    cols[0] = w
-    wx = np.multiply(x, w, out=cols[1:4])
-    wp = np.multiply(p, w, out=cols[4:7])
-    for i in range(3):
-        np.multiply(wx[i], p, out=cols[7 + 3 * i : 10 + 3 * i])
-    cols[16] = (wx * x).sum(axis=0)
-    cols[17] = (wp * p).sum(axis=0)
-    # one (18, N) @ (N, L) product against the limb indicator: faster than 18 bincounts, any row order
-    onehot = np.zeros((n, n_limbs))
-    onehot[np.arange(n), limb] = 1.0
-    return (cols @ onehot).T
+    """Per-limb weighted moments (L, 18) of x (3, N) -> p (3, N), weights w (N,), limb (N,) int.
+
+    One compiled pass over the rows (numba), scattering into the limb's row: no (N, L) indicator matrix,
+    no temporaries (the numpy version, tests/tracking/closest_point_reference.py, is the reference)."""
+    out = np.zeros((n_limbs, N_MOMENTS))
+    if w.shape[0]:
+        _moments_kernel(
+            np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(p, dtype=np.float64),
+            np.ascontiguousarray(w, dtype=np.float64), np.ascontiguousarray(limb, dtype=np.intp), out,
+        )  # fmt: skip
+    return out
 
 
 def fit_rigid(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

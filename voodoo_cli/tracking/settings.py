@@ -46,6 +46,11 @@ class Downsampling:
 class ClosestPoint:
     max_distance_m: float
     robust_scale_m: float
+    visible_side: bool = False  # match inside points on the limb side facing the sensor (visible_side.py)
+    viewpoint_m: tuple[float, float, float] = (0.1, 0.0, 1.35)  # the depth sensor in the fixed frame
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "viewpoint_m", tuple(float(v) for v in self.viewpoint_m))
 
 
 @dataclass(frozen=True)
@@ -78,6 +83,8 @@ class Icp:
     min_motion_m: float
     init_steps: int
     max_root_turn_rad: float
+    relative_epsilon: float = 0.0  # stop rule: error decrease below this fraction of the error (icp.py)
+    motion_per_noise: float = 0.0  # stop rule: RMS shift of the measured model points below this x residual
 
 
 @dataclass(frozen=True)

@@ -32,9 +32,6 @@ _HISTORY = 3
 _HEADING_TIE = 0.03  # initialisation fits whose scores are within 3 % of the best are a tie (front / back)
 
 
-import os
-_VIEW = np.array([0.0, 0.0, float(os.environ['VVIEW'])]) if os.environ.get('VVIEW') else None
-
 
 class Tracker:
     """Tracks one body through a sequence of frames; state: the last poses, the body's current sizes.
@@ -65,6 +62,9 @@ class Tracker:
         self._floor: float | None = None  # floor height along up_fixed, found when (re)initialising
         self._floor_contact: float | None = None  # the same when the floor itself was seen: the feet rest on it
         self._monitor = LossMonitor(settings.loss)
+        cp = settings.closest_point
+        # one-sided view: points are matched on the limbs' side facing the sensor (visible_side.py)
+        self._viewpoint = np.array(cp.viewpoint_m) if cp.visible_side else None
         self._track_xyz: list[tuple[int, np.ndarray]] = []  # (stamp_ns, root position) of the recent frames
         self._backwards = 0  # frames in a row in which the person seemed to walk backwards
 
@@ -362,7 +362,7 @@ class Tracker:
             p2p_weight=lab_w[on_feature],
             floor=self._floor_contact,
             up=self.up_fixed,
-            viewpoint=_VIEW,
+            viewpoint=self._viewpoint,
         )
 
     def _update_status(self, bad: bool, initialising: bool, reinit: bool) -> str:

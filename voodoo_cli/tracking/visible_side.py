@@ -41,7 +41,10 @@ def front_side_points(
     # outward normal of the side at c (cross-section only); caps (c inside its ellipse) are left alone
     on_side = np.abs(c[0] * c[0] * ia2 + c[1] * c[1] * ib2 - 1.0) < 1e-3
     facing = c[0] * ia2 * (c[0] - view[0]) + c[1] * ib2 * (c[1] - view[1])
-    back = on_side & (facing > 0.0)
+    # only points inside the cylinder: a point beyond the back surface says the model stands in front of
+    # it (too near the sensor); its closest point (on the back) pulls the model back, as it should
+    inside = q[0] * q[0] * ia2 + q[1] * q[1] * ib2 < 1.0
+    back = on_side & inside & (facing > 0.0)
     if not back.any():
         return c, d, back
     # ray s + u (q - s) against x^2/a^2 + y^2/b^2 = 1: the smaller root is where it enters
