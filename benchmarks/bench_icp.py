@@ -1,5 +1,7 @@
 """One ICP step of the tracker: per-stage medians at 1,000 / 3,000 / 10,000 measurements, against
-baselines run in the same process (linear scaling, and naive per-point / per-limb variants).
+baselines run in the same process: the former pure-numpy closest point and moments
+(tests/tracking/closest_point_reference.py, swapped in for a second, interleaved run), linear scaling, and
+naive per-point / per-limb variants.
 
     /work/venv/bin/python benchmarks/bench_icp.py            # timing
     /work/venv/bin/python benchmarks/bench_icp.py --ratio    # the r-direction experiment (docs/tracker.md)
@@ -19,6 +21,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "tracking"))
 
+import closest_point_reference
 from tracking_synth import (
     facing_camera,
     joint_errors,
@@ -30,7 +33,7 @@ from tracking_synth import (
 )
 
 from voodoo_cli.model import load_body_model
-from voodoo_cli.tracking import Tracker, load_settings
+from voodoo_cli.tracking import Tracker, icp, load_settings
 from voodoo_cli.tracking.closest_point import closest_point_on_limbs
 from voodoo_cli.tracking.icp import run_icp
 from voodoo_cli.tracking.rigid_fit import fit_rigid, moments
@@ -43,7 +46,14 @@ def _frame(body, n_points: int, rng):
     scale = np.sqrt(n_points / 2400.0)
     cloud = render(body, truth, width=int(176 * scale) + 1, height=int(144 * scale) + 1, noise_m=0.01, rng=rng)
     cloud = cloud[rng.choice(len(cloud), size=min(n_points, len(cloud)), replace=False)]
-    settings = load_settings(overrides={"downsampling.factor": 1.0, "downsampling.max_points_per_limb": 100000})
+    settings = load_settings(
+        overrides={
+            "downsampling.factor": 1.0,
+            "downsampling.max_points_per_limb": 100000,
+            # never converge: every run times exactly the steps asked for
+            "icp.epsilon_m": 0.0,
+        }
+    )  # fmt: skip
     tracker = Tracker(body, settings)
     start = perturb(truth, rng, 0.02, 0.02)
     start_arr = np.stack([start[n] for n in body.limb_names])
@@ -53,34 +63,60 @@ def _frame(body, n_points: int, rng):
     return tracker, frame, start_arr, counts
 
 
+_PATHS = {
+    "compiled": (icp.closest_point_on_limbs, icp.moments),
+    "numpy": (closest_point_reference.closest_point_on_limbs_numpy, closest_point_reference.moments_numpy),
+}
+
+
+def _use(path: str) -> None:
+    """Swap the closest point and the moments that `run_icp` calls (module attributes of icp.py)."""
+    icp.closest_point_on_limbs, icp.moments = _PATHS[path]
+
+
 def bench_steps(repeats: int) -> None:
     body = load_body_model()
     rng = np.random.default_rng(0)
-    print(f"one ICP step (the first, full closest-point search; then a warm step), median of {repeats}")
+    print(f"one ICP step: cold = the first (full closest-point search), warm = the second; median of {repeats},")
+    print("the compiled path and the former numpy path interleaved in this process")
     print(
-        f"{'points':>7} {'rows':>6} "
+        f"{'points':>7} {'rows':>6} {'path':>8} "
         + " ".join(f"{k:>13}" for k in STEP_STAGES)
-        + f" {'step us':>8} {'warm us':>8} {'us/point':>8}"
+        + f" {'cold us':>8} {'warm us':>8} {'us/point':>8}"
     )
     per_point = {}
     for n in (1000, 3000, 10000):
         tracker, frame, start, counts = _frame(body, n, rng)
-        cold = {k: [] for k in (*STEP_STAGES, "step")}
-        warm = []
+        cold = {p: {k: [] for k in (*STEP_STAGES, "step")} for p in _PATHS}
+        warm = {p: [] for p in _PATHS}
+        for path in _PATHS:  # warm-up (compiles on a first run without cache)
+            _use(path)
+            run_icp(start, frame, tracker.tables, tracker.settings, 2, time.perf_counter)
         for _ in range(repeats):
-            r = run_icp(start, frame, tracker.tables, tracker.settings, 2, time.perf_counter)
-            for k in STEP_STAGES:
-                cold[k].append(r.steps[0].seconds[k])
-            cold["step"].append(sum(r.steps[0].seconds.values()))
-            if len(r.steps) > 1:
-                warm.append(sum(r.steps[1].seconds.values()))
-        med = {k: 1e6 * float(np.median(v)) for k, v in cold.items()}
-        w = 1e6 * float(np.median(warm)) if warm else float("nan")
-        per_point[n] = med["step"] / counts[2]
-        print(f"{counts[2]:>7} {frame.limb.size:>6} " + " ".join(f"{med[k]:>10.0f} us" for k in STEP_STAGES)
-              + f" {med['step']:>8.0f} {w:>8.0f} {per_point[n]:>8.3f}")  # fmt: skip
+            for path in _PATHS:
+                _use(path)
+                r = run_icp(start, frame, tracker.tables, tracker.settings, 2, time.perf_counter)
+                for k in STEP_STAGES:
+                    cold[path][k].append(r.steps[0].seconds[k])
+                cold[path]["step"].append(sum(r.steps[0].seconds.values()))
+                warm[path].append(sum(r.steps[1].seconds.values()))
+        _use("compiled")
+        med = {}
+        for path in _PATHS:
+            m = {k: 1e6 * float(np.median(v)) for k, v in cold[path].items()}
+            m["warm"] = 1e6 * float(np.median(warm[path]))
+            med[path] = m
+            if path == "compiled":
+                per_point[n] = m["warm"] / counts[2]
+            print(f"{counts[2]:>7} {frame.limb.size:>6} {path:>8} "
+                  + " ".join(f"{m[k]:>10.0f} us" for k in STEP_STAGES)
+                  + f" {m['step']:>8.0f} {m['warm']:>8.0f} {m['warm'] / counts[2]:>8.3f}")  # fmt: skip
+        c, p = med["compiled"], med["numpy"]
+        print(f"{'':>7} {'':>6} {'numpy/compiled':>8}: closest point x{p['closest_point'] / c['closest_point']:.1f}, "
+              f"joints x{p['joints'] / c['joints']:.1f}, cold step x{p['step'] / c['step']:.1f}, "
+              f"warm step x{p['warm'] / c['warm']:.1f}")  # fmt: skip
     print(
-        f"linear scaling: us/point at 10k / at 1k = {per_point[10000] / per_point[1000]:.2f} "
+        f"linear scaling (compiled, warm step): us/point at 10k / at 1k = {per_point[10000] / per_point[1000]:.2f} "
         "(1 = linear; < 1: fixed costs amortised)"
     )
 

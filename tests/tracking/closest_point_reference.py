@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["closest_point_on_limbs_numpy", "moments_numpy"]
+__all__ = ["closest_point_on_limbs_numpy", "ellipse_closest_direction", "moments_numpy"]
 
 _TINY = 1e-12
 _DEEP = 0.9  # scaled radius below which an inside point gets the extra starts ...

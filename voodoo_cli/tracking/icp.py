@@ -371,16 +371,14 @@ def run_icp(
                 seconds=stage,
             )
         )
-        # paper 3.2 step 6: stop when this step no longer lowers the error by epsilon — relative to the
-        # error (the RMS sits at the sensor noise, 8-18 mm) — and no longer moves the model where the data
-        # are: the RMS shift of the measured model points, against the noise (residual). The largest shift
-        # of any limb never settled: a limb with 40 noisy points swings by 5-10 mm from step to step
-        # (docs/tracker.md "Speed"). The step that converged counts (it is in `steps`).
+        # paper 3.2 step 6: stop when this step no longer lowers the error by epsilon and no longer moves
+        # the model where the data are: the RMS shift of the measured model points, against the noise
+        # (the residual). The largest shift of any limb never settled: a limb with 40 noisy points swings
+        # by 5-10 mm from step to step (docs/tracker.md "Speed"). The step that converged counts.
         icp_s = settings.icp
         shift = np.sqrt(residual_sq(moments(x_meas, x_meas, w_meas, l_meas, L), dR, dt).sum() / W) if W > 0 else 0.0
         if not np.isfinite(before) or (
-            before - residual < max(icp_s.epsilon_m, icp_s.relative_epsilon * before)
-            and shift < max(icp_s.min_motion_m, icp_s.motion_per_noise * residual)
+            before - residual < icp_s.epsilon_m and shift < max(icp_s.min_motion_m, icp_s.motion_per_noise * residual)
         ):
             break
     return IcpResult(

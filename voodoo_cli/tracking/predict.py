@@ -28,21 +28,59 @@ def _scaled_motion(T_prev: np.ndarray, T_last: np.ndarray, s: float) -> np.ndarr
     return out
 
 
-def _none(prev: np.ndarray, last: np.ndarray, s: float, root: int) -> np.ndarray:
+def _none(prev: np.ndarray, last: np.ndarray, s: float, root: int, parent: np.ndarray | None = None) -> np.ndarray:
     return last.copy()
 
 
-def _root(prev: np.ndarray, last: np.ndarray, s: float, root: int) -> np.ndarray:
+def _root(prev: np.ndarray, last: np.ndarray, s: float, root: int, parent: np.ndarray | None = None) -> np.ndarray:
     # the whole body moves with its root: robust (one limb's jitter is not extrapolated)
     D = _scaled_motion(prev[root], last[root], s)
     return D[None] @ last
 
 
-def _limbs(prev: np.ndarray, last: np.ndarray, s: float, root: int) -> np.ndarray:
+def _limbs(prev: np.ndarray, last: np.ndarray, s: float, root: int, parent: np.ndarray | None = None) -> np.ndarray:
     return _scaled_motion(prev, last, s) @ last
 
 
-PREDICTORS = {"none": _none, "root": _root, "limbs": _limbs}
+def _joints(prev: np.ndarray, last: np.ndarray, s: float, root: int, parent: np.ndarray | None = None) -> np.ndarray:
+    """The root at constant velocity, every other limb at constant velocity of its pose *relative to its
+    parent* (joint-angle space): a swinging leg keeps swinging about its hip wherever the body goes, where
+    per-limb prediction in the fixed frame (`limbs`) extrapolates each limb's own jitter and drifts."""
+    out = _root(prev, last, s, root)
+    if parent is None:
+        return out
+    inv = _inverse
+    has = np.flatnonzero(parent >= 0)
+    rel_prev = inv(prev[parent[has]]) @ prev[has]
+    rel_last = inv(last[parent[has]]) @ last[has]
+    rel = np.zeros(last.shape)
+    rel[has] = _scaled_motion(rel_prev, rel_last, s) @ rel_last
+    for i in _top_down(parent):  # parents before children (10 limbs: a loop over limbs, not points)
+        if parent[i] >= 0:
+            out[i] = out[parent[i]] @ rel[i]
+    return out
+
+
+def _inverse(T: np.ndarray) -> np.ndarray:
+    out = np.zeros(T.shape)
+    Rt = np.swapaxes(T[..., :3, :3], -1, -2)
+    out[..., :3, :3] = Rt
+    out[..., :3, 3] = -np.einsum("...ij,...j->...i", Rt, T[..., :3, 3])
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def _top_down(parent: np.ndarray) -> list[int]:
+    depth = np.zeros(parent.size, np.intp)
+    for i in range(parent.size):
+        j = i
+        while parent[j] >= 0 and depth[i] <= parent.size:
+            j = int(parent[j])
+            depth[i] += 1
+    return [int(i) for i in np.argsort(depth, kind="stable")]
+
+
+PREDICTORS = {"none": _none, "root": _root, "limbs": _limbs, "joints": _joints}
 
 
 def predict(
@@ -53,6 +91,7 @@ def predict(
     max_gap_frames: float,
     root: int,
     max_speed_mps: float = 0.0,
+    parent: np.ndarray | None = None,
 ) -> np.ndarray | None:
     """Predicted (L, 4, 4) poses at `stamp_ns` from the last two (stamp_ns, poses) of `history`.
 
@@ -75,4 +114,4 @@ def predict(
         cap_m = max_speed_mps * (stamp_ns - t_last) * 1e-9
         if s * step_m > cap_m:
             s = cap_m / step_m
-    return PREDICTORS[mode](prev, last, s, root)
+    return PREDICTORS[mode](prev, last, s, root, parent)

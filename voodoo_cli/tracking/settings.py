@@ -83,13 +83,12 @@ class Icp:
     min_motion_m: float
     init_steps: int
     max_root_turn_rad: float
-    relative_epsilon: float = 0.0  # stop rule: error decrease below this fraction of the error (icp.py)
     motion_per_noise: float = 0.0  # stop rule: RMS shift of the measured model points below this x residual
 
 
 @dataclass(frozen=True)
 class Prediction:
-    mode: str  # "none" | "root" | "limbs"
+    mode: str  # "none" | "root" | "limbs" | "joints"
     gain: float
     max_gap_frames: float
     max_speed_mps: float
@@ -147,7 +146,8 @@ class TrackerSettings:
 
     def to_json(self) -> dict[str, Any]:
         """The settings file format (as written into every pose-sequence header)."""
-        return {"format": FORMAT, "version": 1, **asdict(self)}
+        # through JSON: tuples (viewpoint_m) become lists, as in the file
+        return json.loads(json.dumps({"format": FORMAT, "version": 1, **asdict(self)}))
 
     def replace(self, overrides: dict[str, Any]) -> TrackerSettings:
         """A copy with `overrides` (nested or dotted keys, e.g. {"icp.max_steps": 10}) applied and checked."""

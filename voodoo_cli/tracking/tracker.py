@@ -112,7 +112,7 @@ class Tracker:
             # without 3D data nothing would correct a wrong prediction: a rays-only frame starts where the last ended
             start = None if rays_only else predict(self._history, stamp_ns, s.prediction.mode, s.prediction.gain,
                                                    s.prediction.max_gap_frames, self._root,
-                                                   s.prediction.max_speed_mps)  # fmt: skip
+                                                   s.prediction.max_speed_mps, self.tables.parent)  # fmt: skip
             if start is None:
                 start = self._poses
 
