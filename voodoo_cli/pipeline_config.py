@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,6 +20,7 @@ import numpy as np
 
 from voodoo_cli import __version__
 from voodoo_cli.errors import ConfigError, InputError
+from voodoo_cli.settings_io import read_settings_file
 
 __all__ = [
     "ALL_SENSORS",
@@ -189,17 +189,7 @@ def parse_overrides(pairs: list[str] | tuple[str, ...]) -> tuple[tuple[str, str]
 def read_config_file(path: Path) -> dict[str, dict[str, Any]]:
     """A `--config` file (JSON, or TOML by its .toml suffix) -> {"tracker": {...}, "sensors": {...}}."""
     path = Path(path)
-    try:
-        text = path.read_text("utf-8")
-    except FileNotFoundError:
-        raise ConfigError("config file does not exist", path=path) from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise ConfigError(f"cannot read config file: {error}", path=path) from None
-    is_toml = path.suffix.lower() == ".toml"
-    try:
-        doc = tomllib.loads(text) if is_toml else json.loads(text)
-    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as error:
-        raise ConfigError(f"is not valid {'TOML' if is_toml else 'JSON'}: {error}", path=path) from None
+    doc = read_settings_file(path, "config")
     if not isinstance(doc, dict):
         raise ConfigError(f"config must be an object with sections {list(CONFIG_SECTIONS)}", path=path)
     unknown = sorted(set(doc) - set(CONFIG_SECTIONS))

@@ -47,7 +47,7 @@ def test_bad_values_raise_config_error(override, message):
 
 
 def test_bad_files_name_the_file(tmp_path):
-    with pytest.raises(ConfigError, match="not found"):
+    with pytest.raises(ConfigError, match=r"none\.json: tracker settings file does not exist"):
         load_settings(tmp_path / "none.json")
     bad = tmp_path / "bad.json"
     bad.write_text("[1, 2]")

@@ -8,7 +8,6 @@ that, and the result is validated as a whole.
 
 from __future__ import annotations
 
-import copy
 import json
 from dataclasses import dataclass, field
 from functools import cache
@@ -17,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from voodoo_cli.errors import ConfigError
+from voodoo_cli.settings_io import deep_merge, read_settings_file
 from voodoo_cli.validation import validate
 
 __all__ = [
@@ -189,55 +189,6 @@ def default_settings_document() -> dict[str, Any]:
     return json.loads(_default_text())
 
 
-def _read_user_file(path: Path) -> dict[str, Any]:
-    try:
-        text = path.read_text("utf-8")
-    except FileNotFoundError:
-        raise ConfigError("sensor settings file does not exist", path=path) from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise ConfigError(f"cannot read sensor settings file: {error}", path=path) from None
-    is_toml = path.suffix.lower() == ".toml"
-    try:
-        if is_toml:
-            try:
-                import tomllib  # Python 3.11+
-            except ImportError:  # pragma: no cover - Python 3.10
-                raise ConfigError("TOML settings need Python 3.11 or later; use JSON", path=path) from None
-            doc = tomllib.loads(text)
-        else:
-            doc = json.loads(text)
-    except ValueError as error:  # json.JSONDecodeError and tomllib.TOMLDecodeError are ValueErrors
-        raise ConfigError(f"is not valid {'TOML' if is_toml else 'JSON'}: {error}", path=path) from None
-    if not isinstance(doc, dict):
-        raise ConfigError(f"sensor settings must be an object, got {type(doc).__name__}", path=path)
-    return doc
-
-
-def _expand_dotted(overrides: dict[str, Any]) -> dict[str, Any]:
-    """{"weights.laser": 3} -> {"weights": {"laser": 3}}; nested dicts pass through."""
-    out: dict[str, Any] = {}
-    for key, value in overrides.items():
-        parts = str(key).split(".")
-        node = out
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-            if not isinstance(node, dict):
-                raise ConfigError(f"sensor settings override {key!r} conflicts with another override")
-        node[parts[-1]] = _expand_dotted(value) if isinstance(value, dict) else value
-    return out
-
-
-def _merge(base: dict[str, Any], update: dict[str, Any]) -> dict[str, Any]:
-    """Deep merge: dicts merge key by key, everything else (lists too) replaces."""
-    out = copy.deepcopy(base)
-    for key, value in update.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _merge(out[key], value)
-        else:
-            out[key] = copy.deepcopy(value)
-    return out
-
-
 def _check_consistency(doc: dict[str, Any], where: str) -> None:
     skin = doc["skin"]
     lo, hi = skin["ycrcb_min"], skin["ycrcb_max"]
@@ -307,10 +258,10 @@ def load_sensor_settings(path: str | Path | None = None, overrides: dict[str, An
     doc = default_settings_document()
     where = "sensor settings (shipped defaults)"
     if path is not None:
-        doc = _merge(doc, _read_user_file(Path(path)))
+        doc = deep_merge(doc, read_settings_file(path, "sensor settings"))
         where = str(path)
     if overrides:
-        doc = _merge(doc, _expand_dotted(overrides))
+        doc = deep_merge(doc, overrides)
         where = f"{where} with overrides" if path is not None else "sensor settings overrides"
     validate(doc, SCHEMA_NAME, error=ConfigError, path=where)
     _check_consistency(doc, where)

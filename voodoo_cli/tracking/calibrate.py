@@ -21,17 +21,15 @@ The tracker reads no files: the caller (the pipeline) reads the window and passe
 
 from __future__ import annotations
 
-import copy
-import json
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
-from importlib import resources
 from typing import Any
 
 import numpy as np
 
 from voodoo_cli.errors import ConfigError
 from voodoo_cli.model import BodyModel
+from voodoo_cli.settings_io import deep_merge, shipped_document
 from voodoo_cli.tracking.calibrate_body import limb_groups, resized_body
 from voodoo_cli.tracking.calibrate_fit import FitFrame, FitSettings, assign_points, fit_group
 from voodoo_cli.validation import validate
@@ -86,20 +84,6 @@ class CalibrationSettings:
         return {"format": FORMAT, "version": 1, **asdict(self)}
 
 
-def _merge(base: dict[str, Any], update: dict[str, Any]) -> dict[str, Any]:
-    """Deep merge; a key "a.b" means update["a"]["b"]."""
-    out = copy.deepcopy(base)
-    for key, value in update.items():
-        head, _, rest = key.partition(".")
-        if rest:
-            value, key = {rest: value}, head
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _merge(out[key], value)
-        else:
-            out[key] = copy.deepcopy(value)
-    return out
-
-
 def calibration_settings_from_json(doc: dict[str, Any], where: str = "<calibration settings>") -> CalibrationSettings:
     """Check a complete settings document and build `CalibrationSettings`; `ConfigError` naming `where`."""
     validate(doc, "calibration-config", error=ConfigError, path=where)
@@ -123,11 +107,11 @@ def calibration_settings_from_json(doc: dict[str, Any], where: str = "<calibrati
 
 def load_calibration_settings(overrides: dict[str, Any] | None = None) -> CalibrationSettings:
     """The shipped defaults (`data/calibration-settings.json`) with `overrides` (nested or dotted keys)."""
-    doc = json.loads(resources.files("voodoo_cli.data").joinpath("calibration-settings.json").read_text("utf-8"))
+    doc = shipped_document("calibration-settings.json")
     where = "calibration-settings.json (shipped)"
     if overrides:
         where = f"{where} with overrides {sorted(overrides)}"
-        doc = _merge(doc, overrides)
+        doc = deep_merge(doc, overrides)
     return calibration_settings_from_json(doc, where)
 
 

@@ -6,14 +6,13 @@ checked against `schemas/tracker-config.schema.json`. Groups mirror the loop's s
 
 from __future__ import annotations
 
-import copy
 import json
 from dataclasses import asdict, dataclass, fields
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 from voodoo_cli.errors import ConfigError
+from voodoo_cli.settings_io import deep_merge, read_settings_file, shipped_document
 from voodoo_cli.validation import validate
 
 __all__ = ["TrackerSettings", "load_settings", "settings_from_json"]
@@ -151,26 +150,11 @@ class TrackerSettings:
 
     def replace(self, overrides: dict[str, Any]) -> TrackerSettings:
         """A copy with `overrides` (nested or dotted keys, e.g. {"icp.max_steps": 10}) applied and checked."""
-        return settings_from_json(_merge(self.to_json(), overrides), "<overrides>")
+        return settings_from_json(deep_merge(self.to_json(), overrides), "<overrides>")
 
 
 def _shipped() -> dict[str, Any]:
-    text = resources.files("voodoo_cli.data").joinpath("tracker-settings.json").read_text("utf-8")
-    return json.loads(text)
-
-
-def _merge(base: dict[str, Any], update: dict[str, Any]) -> dict[str, Any]:
-    """Deep merge; a key "a.b" means update["a"]["b"]."""
-    out = copy.deepcopy(base)
-    for key, value in update.items():
-        head, _, rest = key.partition(".")
-        if rest:
-            value, key = {rest: value}, head
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _merge(out[key], value)
-        else:
-            out[key] = copy.deepcopy(value)
-    return out
+    return shipped_document("tracker-settings.json")
 
 
 def settings_from_json(doc: dict[str, Any], where: str = "<tracker settings>") -> TrackerSettings:
@@ -198,20 +182,9 @@ def load_settings(path: str | Path | None = None, overrides: dict[str, Any] | No
     where = "tracker-settings.json (shipped)"
     if path is not None:
         where = str(path)
-        try:
-            user = json.loads(Path(path).read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise ConfigError("tracker settings file not found", path=path) from None
-        except OSError as exc:
-            raise ConfigError(f"cannot read tracker settings: {exc.strerror or exc}", path=path) from exc
-        except json.JSONDecodeError as exc:
-            raise ConfigError(
-                f"is not JSON (line {exc.lineno}: {exc.msg}); expected tracker settings", path=path
-            ) from None
-        if not isinstance(user, dict):
-            raise ConfigError("is not a JSON object; expected tracker settings", path=path)
-        doc = _merge(doc, user)
+        user = read_settings_file(path, "tracker settings")
+        doc = deep_merge(doc, user)
     if overrides:
         where = f"{where} with overrides {sorted(overrides)}"
-        doc = _merge(doc, overrides)
+        doc = deep_merge(doc, overrides)
     return settings_from_json(doc, where)
