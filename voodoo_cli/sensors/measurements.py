@@ -214,4 +214,5 @@ def build_measurements(
         feature_weights={"face": w.face, "hand": w.hand},
         sensor_limbs={name: settings.sensor_limbs[name] for name in sensor_names if name in settings.sensor_limbs},
         init_points_xyz=init_xyz,
+        viewpoint_xyz=np.asarray(frame.depth.sensor2fixed, dtype=float)[:3, 3].copy(),
     )

@@ -86,6 +86,9 @@ class Measurements:
     counts: dict[str, int] = field(default_factory=dict)
     sensor_limbs: dict[str, tuple[str, ...]] = field(default_factory=dict)
     init_points_xyz: np.ndarray = field(default_factory=lambda: _empty((0, 3)))
+    # (3,) where the depth sensor was (its optical centre in the fixed frame), so the tracker can tell
+    # which side of a limb a point can have been seen on; None when unknown (e.g. hand-made inputs).
+    viewpoint_xyz: np.ndarray | None = None
     # The weight a "skin" candidate ray takes once the tracker assigns it to the face or a hand
     # (the sensor settings' face/hand weights; defaults from the shipped settings).
     feature_weights: dict[str, float] = field(

@@ -46,7 +46,9 @@ class ClosestPoint:
     max_distance_m: float
     robust_scale_m: float
     visible_side: bool = False  # match inside points on the limb side facing the sensor (visible_side.py)
-    viewpoint_m: tuple[float, float, float] = (0.1, 0.0, 1.35)  # the depth sensor in the fixed frame
+    # where the depth sensor is assumed to be (fixed frame) when the measurements do not say (they do
+    # when built from a log: the depth sensor's pose from TF); the fixed frame's origin by default
+    viewpoint_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "viewpoint_m", tuple(float(v) for v in self.viewpoint_m))

@@ -362,7 +362,9 @@ class Tracker:
             p2p_weight=lab_w[on_feature],
             floor=self._floor_contact,
             up=self.up_fixed,
-            viewpoint=self._viewpoint,
+            viewpoint=None
+            if self._viewpoint is None
+            else (self._viewpoint if m.viewpoint_xyz is None else np.asarray(m.viewpoint_xyz, dtype=float)),
         )
 
     def _update_status(self, bad: bool, initialising: bool, reinit: bool) -> str:
