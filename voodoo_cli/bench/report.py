@@ -18,6 +18,7 @@ from typing import Any
 
 from voodoo_cli.bench.summary import STAGE_NAMES, LogSummary, summarise
 from voodoo_cli.bench.timing import LogTiming, find_timing_logs
+from voodoo_cli.json_strict import finite
 from voodoo_cli.outputs.atomic import atomic_output
 
 __all__ = ["BenchReport", "run_bench", "summary_markdown", "summary_rows"]
@@ -37,21 +38,10 @@ class BenchReport:
         return {"logs": rows[:-1] if len(self.logs) > 1 else rows, "overall": rows[-1], "files": list(self.files)}
 
     def to_json(self) -> str:
-        return json.dumps(_finite(self.to_dict()), indent=2)
+        return json.dumps(finite(self.to_dict()), indent=2)
 
     def to_text(self) -> str:
         return summary_markdown(self)
-
-
-def _finite(obj: Any) -> Any:
-    """NaN/inf become null so the JSON is strict."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_finite(v) for v in obj]
-    return obj
 
 
 def _row(s: LogSummary) -> dict[str, Any]:

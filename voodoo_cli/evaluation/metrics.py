@@ -20,6 +20,7 @@ import numpy as np
 from voodoo_cli.errors import ConfigError, InputError
 from voodoo_cli.evaluation.truth import read_truth
 from voodoo_cli.ingest.types import TruthFrame
+from voodoo_cli.json_strict import finite
 from voodoo_cli.outputs.poses import PoseSequence, read_pose_sequence
 
 __all__ = [
@@ -118,7 +119,7 @@ class EvalReport:
                 "n": s.n,
             }
 
-        return _finite(
+        return finite(
             {
                 "poses": self.poses_path,
                 "truth": self.truth_path,
@@ -186,16 +187,6 @@ class EvalReport:
 def _short_list(values: tuple[int, ...], n: int = 10) -> str:
     shown = ", ".join(str(v) for v in values[:n])
     return shown + (f", … ({len(values) - n} more)" if len(values) > n else "")
-
-
-def _finite(obj: Any) -> Any:
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_finite(v) for v in obj]
-    return obj
 
 
 def _median_period_ns(stamps: np.ndarray) -> float | None:
