@@ -86,14 +86,18 @@ def test_progress_bar_on_a_terminal_only(tmp_path):
 
 
 def test_ctrl_c_during_a_parallel_batch_leaves_no_partial_or_half_file(tmp_path):
-    logs = [pipeline_fakes.write_fake_log(tmp_path / f"slow{i}.mcap", frames=200, slow_s=0.02) for i in range(3)]
+    logs = [pipeline_fakes.write_fake_log(tmp_path / f"slow{i}.mcap", frames=400, slow_s=0.02) for i in range(3)]
     out = tmp_path / "out"
     args = [sys.executable, str(HERE / "run_with_fakes.py"), "track", *map(str, logs), "-o", str(out), "--jobs", "2"]
-    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    # (a child inherits an ignored SIGINT, e.g. from a worker pool an earlier test started: Python then keeps
+    # ignoring it; a terminal's Ctrl-C reaches a normally started `voodoo`, so restore the default first)
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # fmt: skip
     deadline = time.monotonic() + 60
     while not list(out.glob("*.partial")) and time.monotonic() < deadline:  # wait until logs are mid-way
         time.sleep(0.05)
     assert list(out.glob("*.partial")), "the batch never started writing"
+    time.sleep(0.5)  # well into the logs (8 s each), past every worker's start-up on a loaded machine
     os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C on a terminal does: the whole process group
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err

@@ -118,7 +118,10 @@ def test_leaving_the_view_is_lost_then_reinitialised_within_a_second(tmp_path):
     gone = np.flatnonzero(visible == 0)
     assert gone.size and all(status[i] == "lost" for i in gone)
     back = gone[-1] + 1 + int(np.argmax(visible[gone[-1] + 1 :] >= 0.75))  # fully visible again
-    resumed = next(i for i in range(back, len(status)) if status[i] == "reinitialised")
+    # (re)initialised on the person stepping back in at the side of the view, or at the latest 1 s after
+    # the whole person is back
+    resumed = next(i for i in range(gone[-1] + 1, len(status)) if status[i] != "lost")
+    assert status[resumed] == "reinitialised"
     assert (stamps[resumed] - stamps[back]) * 1e-9 <= 1.0
     # still stepping back in, the first start may slip once more; within a second it holds for good
     steady = [i for i in range(back, len(status)) if (stamps[i] - stamps[back]) * 1e-9 >= 1.0]

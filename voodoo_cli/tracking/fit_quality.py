@@ -12,6 +12,11 @@ both truncated at `tau_m` so that a few far points do not dominate:
   holds nothing nearer than the sample itself should have been seen: it costs its range difference
   (up to `tau_m`; a cell seen *behind* the sample, i.e. seen through the model, costs `tau_m`). A cell
   seen well in front of the sample occludes it (no cost); an empty cell says nothing (no cost).
+
+A person partly outside the sensor's field of view (walking in or out at its side, the head above a
+near camera's top edge) is only scored on the part the sensor could see: model samples outside the
+field (`FieldOfView`, the angular extent of the whole frame's points) neither cost nor count against
+the support.
 """
 
 from __future__ import annotations
@@ -22,11 +27,64 @@ import numpy as np
 
 from voodoo_cli.tracking.boxes import PointGroups, candidate_pairs
 
-__all__ = ["FitScore", "ViewGrid", "fit_score", "surface_samples"]
+__all__ = ["FieldOfView", "FitScore", "ViewGrid", "fit_score", "surface_samples"]
 
 _AZIMUTH_BIN_RAD = np.deg2rad(0.75)
 _HEIGHT_BIN_M = 0.04
 _OCCLUSION_M = 0.08  # a measurement this much nearer than a model sample hides it
+_FIELD_MARGIN_RAD = np.deg2rad(1.5)  # samples this close inside the field's border are treated as outside
+_FIELD_PERCENTILES = (0.05, 99.95)  # a few stray points do not widen the field
+_FIELD_SAMPLE = 4000  # points enough to find the field's extent
+
+
+def _wrap(angle_rad: np.ndarray) -> np.ndarray:
+    return (angle_rad + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@dataclass(frozen=True)
+class FieldOfView:
+    """The angular extent of what a depth sensor at the fixed frame's origin saw, from every point of a
+    frame: azimuth about `up` relative to the points' mean direction `centre_rad` (so a view across the
+    +-180 degree line is no special case), and elevation above the horizontal (rad). A 360-degree sensor
+    has no sides (`full_turn`)."""
+
+    centre_rad: float
+    azimuth_rad: tuple[float, float]
+    elevation_rad: tuple[float, float]
+    full_turn: bool
+
+    @classmethod
+    def of_points(cls, points: np.ndarray, basis: np.ndarray) -> FieldOfView | None:
+        """From points (3, N) fixed frame and the (3, 3) horizontal basis (rows: two horizontals, up)."""
+        if points.shape[1] < 10:
+            return None
+        local = basis @ points[:, :: max(1, points.shape[1] // _FIELD_SAMPLE)]
+        az = np.arctan2(local[1], local[0])
+        centre = float(np.arctan2(np.sin(az).mean(), np.cos(az).mean()))
+        rel = _wrap(az - centre)
+        el = np.arctan2(local[2], np.hypot(local[0], local[1]))
+        a_lo, a_hi = np.percentile(rel, _FIELD_PERCENTILES)
+        e_lo, e_hi = np.percentile(el, _FIELD_PERCENTILES)
+        full = bool(a_hi - a_lo > np.deg2rad(300.0))
+        return cls(centre, (float(a_lo), float(a_hi)), (float(e_lo), float(e_hi)), full)
+
+    def inside(self, points: np.ndarray, basis: np.ndarray) -> np.ndarray:
+        """(N,) bool: points (3, N) fixed frame well inside the field (`_FIELD_MARGIN_RAD` from its border)."""
+        local = basis @ points
+        el = np.arctan2(local[2], np.hypot(local[0], local[1]))
+        ok = (el > self.elevation_rad[0] + _FIELD_MARGIN_RAD) & (el < self.elevation_rad[1] - _FIELD_MARGIN_RAD)
+        if not self.full_turn:
+            az = _wrap(np.arctan2(local[1], local[0]) - self.centre_rad)
+            ok &= (az > self.azimuth_rad[0] + _FIELD_MARGIN_RAD) & (az < self.azimuth_rad[1] - _FIELD_MARGIN_RAD)
+        return ok
+
+    def at_side(self, points: np.ndarray, basis: np.ndarray, margin_rad: float) -> bool:
+        """Whether any of the points (3, N) lies within `margin_rad` of the view's left or right side."""
+        if self.full_turn or not points.shape[1]:
+            return False
+        local = basis @ points
+        az = _wrap(np.arctan2(local[1], local[0]) - self.centre_rad)
+        return bool(az.min() < self.azimuth_rad[0] + margin_rad or az.max() > self.azimuth_rad[1] - margin_rad)
 
 
 @dataclass(frozen=True)
@@ -35,6 +93,7 @@ class FitScore:
     model_to_data_m: float  # RMS of the truncated model -> view costs of the visible model samples
     n_model_samples: int  # model samples that were compared (not occluded, cell not empty)
     support: float  # of the visible model samples not hidden by a nearer measurement, those seen within tau_m
+    in_view: float = 1.0  # of the model samples facing the sensor, those inside its field of view
 
     @property
     def total_m(self) -> float:
@@ -97,10 +156,12 @@ def fit_score(
     params: np.ndarray,
     samples: tuple[np.ndarray, np.ndarray],
     tau_m: float,
+    field: FieldOfView | None = None,
 ) -> FitScore:
     """Score the poses (L, 4, 4) against the person's points `cluster` (3, K) and the whole `view`.
 
-    `samples` from `surface_samples(params)`. Lower is better; both halves are in metres.
+    `samples` from `surface_samples(params)`; `field` the sensor's field of view (model samples outside
+    it are not compared). Lower is better; both halves are in metres.
     """
     if cluster.shape[1]:
         _, pi, d = candidate_pairs(cluster, limb2fixed, params, tau_m)
@@ -120,6 +181,11 @@ def fit_score(
     up = view.basis[2]
     horizontal = world - np.outer(world @ up, up)
     facing = np.einsum("ij,ij->i", wn, horizontal) < 0.0  # the normal points back towards the sensor
+    in_view = 1.0
+    if field is not None:
+        n_facing = int(np.count_nonzero(facing))
+        facing &= field.inside(world.T, view.basis)
+        in_view = float(np.count_nonzero(facing) / n_facing) if n_facing else 0.0
     rng, seen = view.seen_range(world[facing].T)
     unhidden = seen > rng - _OCCLUSION_M  # includes empty cells (inf): nothing there, or outside the view
     compared = np.isfinite(seen) & unhidden
@@ -127,4 +193,4 @@ def fit_score(
     m2d = float(np.sqrt(np.mean(cost**2))) if cost.size else float(tau_m)
     n_unhidden = int(np.count_nonzero(unhidden))
     support = float(np.count_nonzero(compared & (seen < rng + tau_m)) / n_unhidden) if n_unhidden else 0.0
-    return FitScore(d2m, m2d, int(cost.size), support)
+    return FitScore(d2m, m2d, int(cost.size), support, in_view)

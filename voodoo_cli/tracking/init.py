@@ -18,6 +18,7 @@ import numpy as np
 from scipy import ndimage
 
 from voodoo_cli.model.body import BodyModel
+from voodoo_cli.tracking.fit_quality import FieldOfView
 from voodoo_cli.tracking.settings import Init
 
 __all__ = [
@@ -124,10 +125,8 @@ def find_person(
     chosen = point_label == best
     # the view's sides: the extreme azimuths of all points (walls fill a room's view); a 360-degree sensor
     # has none
-    az = np.arctan2(local[:, 1], local[:, 0])
-    lo, hi = np.percentile(az, [0.05, 99.95])
-    c_az = np.arctan2(loc[chosen, 1], loc[chosen, 0])
-    at_edge = bool(hi - lo < np.deg2rad(300.0) and (c_az.min() < lo + _EDGE_RAD or c_az.max() > hi - _EDGE_RAD))
+    field = FieldOfView.of_points(points_xyz.T, B)
+    at_edge = field is not None and field.at_side(pts[chosen].T, B, _EDGE_RAD)
     return Person(pts[chosen], floor, floor_seen, at_edge)
 
 

@@ -16,10 +16,12 @@ from voodoo_cli.tracking.settings import Loss
 __all__ = ["LossMonitor", "frame_is_bad"]
 
 
-def frame_is_bad(loss: Loss, n_body_box: int, inlier_ratio: float, residual_m: float, support: float = 1.0) -> bool:
+def frame_is_bad(loss: Loss, n_body_box: int, inlier_ratio: float, residual_m: float, support: float = 1.0,
+                 in_view: float = 1.0) -> bool:
     return bool(
         n_body_box < loss.min_points
         or support < loss.min_support
+        or in_view < loss.min_in_view
         or not np.isfinite(inlier_ratio)
         or inlier_ratio < loss.min_inlier_ratio
         or not np.isfinite(residual_m)

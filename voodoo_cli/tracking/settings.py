@@ -103,6 +103,7 @@ class Loss:
     frames: int
     min_support: float
     max_speed_mps: float
+    min_in_view: float  # the share of the model's sensor-facing surface inside the depth sensor's view
 
 
 @dataclass(frozen=True)
@@ -127,6 +128,7 @@ class Init:
     hypothesis_steps: int
     score_tau_m: float
     max_score_m: float
+    at_view_edge: bool  # start on a cluster cut by the side of the view (scored on what the sensor sees)
 
 
 @dataclass(frozen=True)

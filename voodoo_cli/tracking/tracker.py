@@ -17,7 +17,7 @@ from voodoo_cli.model.body import BodyModel
 from voodoo_cli.sensors.types import Measurements
 from voodoo_cli.tracking.boxes import PointGroups, body_box_mask, candidate_pairs, downsample, resolve_overlap
 from voodoo_cli.tracking.features import depth_only, sensor_limb_rows
-from voodoo_cli.tracking.fit_quality import ViewGrid, fit_score, surface_samples
+from voodoo_cli.tracking.fit_quality import FieldOfView, ViewGrid, fit_score, surface_samples
 from voodoo_cli.tracking.heading import mirror_limbs, turn_around
 from voodoo_cli.tracking.icp import BodyTables, FrameInputs, IcpResult, body_tables, run_icp
 from voodoo_cli.tracking.init import estimate_floor, find_person, heading_hypotheses, horizontal_basis, place_body
@@ -56,6 +56,7 @@ class Tracker:
         self._history: list[tuple[int, np.ndarray]] = []
         self._poses: np.ndarray | None = None
         self._good_poses: np.ndarray | None = None  # the last frame's poses that fitted well
+        self._trusted_poses: np.ndarray | None = None  # the same, of a track that saw the whole person
         self.init_score = None  # FitScore of the last (re)initialisation's chosen hypothesis
         self.last_fit = None  # FitScore of the last frame's final poses (support)
         self._lost = False
@@ -67,6 +68,11 @@ class Tracker:
         self._viewpoint = np.array(cp.viewpoint_m) if cp.visible_side else None
         self._track_xyz: list[tuple[int, np.ndarray]] = []  # (stamp_ns, root position) of the recent frames
         self._backwards = 0  # frames in a row in which the person seemed to walk backwards
+        self._field: FieldOfView | None = None  # the depth sensor's field of view in the current frame
+        # the track started on a person cut by the side of the view: initialise again, with the tracked
+        # pose among the hypotheses, once the whole person is in view (`_initialise`)
+        self._provisional = False
+        self._provisional_scale = False  # ... and the body's size came from that partial view
 
     def _set_body(self, body: BodyModel) -> None:
         self.body = body
@@ -94,16 +100,13 @@ class Tracker:
             points = np.ascontiguousarray(np.asarray(measurements.init_points_xyz, dtype=float).reshape(-1, 3).T)
             weights = np.ones(points.shape[1])
         rays_only = not points.shape[1]
+        self._field = self._field_of_view(measurements, points)
         if init is not None:
             start = np.stack([np.asarray(init[n], dtype=float) for n in self.body.limb_names])
             initialising = True
             self._history.clear()
         elif self._poses is None or self._lost:
-            init_m = depth_only(measurements)  # a laser's single line of points does not find a person (features.py)
-            if init_m is measurements:
-                start = self._initialise(points, weights, measurements)
-            else:
-                start = self._initialise(np.ascontiguousarray(init_m.points_xyz.T), init_m.point_weights, init_m)
+            start = self._initialise_depth(points, weights, measurements)
             if start is None:
                 return self._lost_result(stamp_ns, t_start)
             initialising = True
@@ -115,6 +118,11 @@ class Tracker:
                                                    s.prediction.max_speed_mps, self.tables.parent)  # fmt: skip
             if start is None:
                 start = self._poses
+            if self._provisional and not rays_only:
+                whole = self._initialise_depth(points, weights, measurements, extra=start, whole=True)
+                if whole is not None:
+                    start, initialising = whole, True
+                    self._history.clear()  # or the prediction would extrapolate the correction as a motion
 
         if init is not None and points.shape[1]:
             # the floor: the lowest points along up (kept until the next initialisation)
@@ -127,7 +135,8 @@ class Tracker:
         )
         poses = result.limb2fixed
         support = self._support(points, poses)
-        bad = frame_is_bad(s.loss, counts[0], result.inlier_ratio, result.residual_m, support)
+        in_view = 1.0 if self.last_fit is None else self.last_fit.in_view
+        bad = frame_is_bad(s.loss, counts[0], result.inlier_ratio, result.residual_m, support, in_view)
         if rays_only:  # 2D-only: lost when no feature could be associated
             bad = result.n_rays == 0
         status = self._update_status(bad, initialising, reinit)
@@ -139,6 +148,8 @@ class Tracker:
             self._history.clear()
         if not bad:
             self._good_poses = poses
+            if not self._provisional:
+                self._trusted_poses = poses
         if status == "tracking" and not rays_only:  # (a 2D-only track's root drifts: no heading from it)
             poses = self._check_heading(int(stamp_ns), poses)
         if status != "lost":
@@ -200,7 +211,17 @@ class Tracker:
         return frame, counts, {"body_box": t1 - t0, "limb_boxes": t2 - t1, "downsampling": t3 - t2}
 
     # --- initialisation -----------------------------------------------------------------------
-    def _initialise(self, points: np.ndarray, weights: np.ndarray, measurements: Measurements) -> np.ndarray | None:
+    def _initialise_depth(self, points: np.ndarray, weights: np.ndarray, measurements: Measurements,
+                          extra: np.ndarray | None = None, whole: bool = False) -> np.ndarray | None:
+        """`_initialise` on the depth camera's points only (a laser's single line of points does not find
+        a person, features.py)."""
+        init_m = depth_only(measurements)
+        if init_m is measurements:
+            return self._initialise(points, weights, measurements, extra, whole)
+        return self._initialise(np.ascontiguousarray(init_m.points_xyz.T), init_m.point_weights, init_m, extra, whole)
+
+    def _initialise(self, points: np.ndarray, weights: np.ndarray, measurements: Measurements,
+                    extra: np.ndarray | None = None, whole: bool = False) -> np.ndarray | None:
         """Start poses (L, 4, 4) for a first or re-initialised frame, or None when no person is found.
 
         The person's cluster gets the rest model at every heading hypothesis, each fitted by a few ICP
@@ -209,20 +230,24 @@ class Tracker:
         the person's height; a re-initialisation keeps the body, prefers the cluster nearest to where the
         person was, and adds two hypotheses: the last good pose moved onto the cluster (a person who
         jumped or came back usually still stands the same way) and the last heading. A cluster cut by the
-        side of the view, or a best fit scoring worse than `init.max_score_m`, is no start: the frame is
-        lost and the next one tries again.
+        side of the view is a start only with `init.at_view_edge` (the person walking into the view): the
+        track is then provisional, and the first frame that sees the whole person initialises again
+        (`whole`), the tracked pose `extra` (L, 4, 4) among the hypotheses, the body rescaled if its size
+        came from the partial view. A best fit scoring worse than `init.max_score_m` is no start: the
+        frame is lost and the next one tries again.
         """
         s = self.settings
         first = self._good_poses is None
         last_root = None if first else self._good_poses[self._root]
         person = find_person(points.T, self.up_fixed, s.init, None if first else last_root[:3, 3])
-        if person is None or person.at_view_edge:
+        if person is None or (person.at_view_edge and (whole or not s.init.at_view_edge)):
             return None
+        rescale = first or (whole and self._provisional_scale)
         self._floor = person.floor
         self._floor_contact = person.floor if person.floor_seen else None
-        body = self._base_body if first else self.body
+        body = self._base_body if rescale else self.body
         placement = place_body(body, person.points_xyz, person.floor, self.up_fixed, s.init,
-                               floor_seen=person.floor_seen, scale=first)  # fmt: skip
+                               floor_seen=person.floor_seen, scale=rescale)  # fmt: skip
         self._set_body(placement.body)
         yaws = list(heading_hypotheses(s.init))
         starts = [
@@ -232,14 +257,24 @@ class Tracker:
         ]  # fmt: skip
         ref = 0.0  # prefer facing the sensor, or the last heading
         if not first:
-            ref = self._yaw_of(last_root, placement.body2fixed)
+            # the heading of a provisional track (started on part of the person) is a guess: prefer the last
+            # one of a track that saw the whole person
+            heading_of = self._trusted_poses if self._provisional and self._trusted_poses is not None else None
+            ref = self._yaw_of(last_root if heading_of is None else heading_of[self._root], placement.body2fixed)
             if len(yaws) > 1:
                 starts.append(place_body(self.body, person.points_xyz, person.floor, self.up_fixed, s.init,
                                          yaw_rad=ref, floor_seen=person.floor_seen, scale=False).limb2fixed)
-            moved = self._good_poses.copy()
-            shift = placement.body2fixed[:3, 3] - last_root[:3, 3]
-            moved[:, :3, 3] += shift - (shift @ self.up_fixed) * self.up_fixed
-            starts.append(moved)
+            n_rest = len(starts)
+            # the last good pose, and the last one of a track that saw the whole person, moved onto the cluster
+            for good in {id(p): p for p in (self._good_poses, self._trusted_poses) if p is not None}.values():
+                moved = good.copy()
+                shift = placement.body2fixed[:3, 3] - good[self._root, :3, 3]
+                moved[:, :3, 3] += shift - (shift @ self.up_fixed) * self.up_fixed
+                starts.append(moved)
+        if first:
+            n_rest = len(starts)  # the rest-pose hypotheses; those after them carry a tracked posture
+        if extra is not None:
+            starts.append(extra)
         B = horizontal_basis(self.up_fixed)
         cluster = np.ascontiguousarray(person.points_xyz[:: max(1, len(person.points_xyz) // 600)].T)
         view = ViewGrid(points, B)
@@ -247,18 +282,26 @@ class Tracker:
         for start in starts:
             frame, _, _ = self.prepare_frame(points, weights, measurements, start)
             fitted.append(run_icp(start, frame, self.tables, s, s.init.hypothesis_steps, self.clock).limb2fixed)
-            scores.append(fit_score(cluster, view, fitted[-1], self.tables.params, self._samples, s.init.score_tau_m))
+            scores.append(fit_score(cluster, view, fitted[-1], self.tables.params, self._samples, s.init.score_tau_m,
+                                    self._field))  # fmt: skip
         # Depth alone hardly tells a person's front from their back (the fits of yaw and yaw + 180 degrees
         # score within a millimetre): among the near-best fits take the one facing the sensor the most, or
         # on a re-initialisation the one closest to the last track's heading. Walking then settles the
         # rest (`_check_heading`).
         total = np.array([sc.total_m for sc in scores])
         near_best = np.flatnonzero(total <= total.min() * (1.0 + _HEADING_TIE))
+        # a tracked posture (the last good pose moved, the provisional track) agrees with the last heading by
+        # construction: it wins the tie only when it is the best fit, else an arm it had wrong stays wrong
+        best_i = int(np.argmin(total))
+        near_best = np.array([i for i in near_best if i < n_rest or i == best_i], dtype=np.intp)
         agree = [np.cos(self._yaw_of(fitted[i][self._root], placement.body2fixed) - ref) for i in near_best]
         best = int(near_best[int(np.argmax(agree))])
         self.init_score = scores[best]
-        if total[best] > s.init.max_score_m or scores[best].support < s.loss.min_support:
+        if (total[best] > s.init.max_score_m or scores[best].support < s.loss.min_support
+                or scores[best].in_view < s.loss.min_in_view):
             return None
+        self._provisional = person.at_view_edge
+        self._provisional_scale = person.at_view_edge and rescale
         return fitted[best]
 
     def _check_heading(self, stamp_ns: int, poses: np.ndarray) -> np.ndarray:
@@ -306,6 +349,13 @@ class Tracker:
         # (stamps less than a millisecond apart are frame numbers, not times: no speed to judge)
         return bool(dt >= 1e-3 and np.linalg.norm(poses[self._root, :3, 3] - last[self._root, :3, 3]) > limit * dt)
 
+    def _field_of_view(self, measurements: Measurements, points: np.ndarray) -> FieldOfView | None:
+        """The depth sensor's field of view this frame (a restricted sensor such as a 180-degree laser
+        does not widen it)."""
+        depth = depth_only(measurements)
+        xyz = points if depth is measurements else np.asarray(depth.points_xyz, dtype=float).T
+        return FieldOfView.of_points(xyz, horizontal_basis(self.up_fixed)) if xyz.size else None
+
     def _support(self, points: np.ndarray, poses: np.ndarray) -> float:
         """Fraction of the model's visible surface that the sensor saw where the model is (0..1).
 
@@ -319,7 +369,7 @@ class Tracker:
             return 0.0
         view = ViewGrid(near, horizontal_basis(self.up_fixed))
         self.last_fit = fit_score(np.zeros((3, 0)), view, poses, self.tables.params, self._samples,
-                                  s.init.score_tau_m)  # fmt: skip
+                                  s.init.score_tau_m, self._field)  # fmt: skip
         return self.last_fit.support
 
     def _yaw_of(self, limb2fixed: np.ndarray, facing2fixed: np.ndarray) -> float:
