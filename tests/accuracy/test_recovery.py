@@ -20,10 +20,14 @@ from voodoo_cli.sim import simulate_log
 from voodoo_cli.sim.options import SimOptions, parse_event
 
 RATES = {"tof_rate_hz": 10.0, "camera_rate_hz": 10.0, "laser_rate_hz": 10.0}
-LOGS = {  # name -> (duration s, event)
-    "leave": (5.0, "leave:1.5-2.5"),
-    "jump": (3.5, "jump:1.5:0.4"),
+LOGS = {  # name -> (motion, duration s, event)
+    "leave": ("wave", 5.0, "leave:1.5-2.5"),
+    "jump": ("wave", 3.5, "jump:1.5:0.4"),
+    # a diagonal jump while walking across the view: the prediction and the ICP carry the model half-way
+    # along into a wrong configuration that still touches the person (docs/tracker.md, support collapse)
+    "jump-walk": ("walk", 3.5, "jump:1.8:0.3,0.3"),
 }
+JUMPS = [name for name, (_m, _d, event) in LOGS.items() if event.startswith("jump")]
 
 
 @pytest.fixture(scope="module")
@@ -31,9 +35,9 @@ def tracked(tmp_path_factory) -> dict[str, tuple]:
     """name -> (eval report, recovery reports) for each generated log, tracked with every sensor."""
     root = tmp_path_factory.mktemp("recovery")
     out = {}
-    for seed, (name, (duration, event)) in enumerate(LOGS.items(), start=11):
+    for seed, (name, (motion, duration, event)) in enumerate(LOGS.items(), start=11):
         log = root / f"{name}.mcap"
-        simulate_log(log, SimOptions(motion="wave", duration_s=duration, seed=seed, events=(parse_event(event),),
+        simulate_log(log, SimOptions(motion=motion, duration_s=duration, seed=seed, events=(parse_event(event),),
                                      **RATES))
         report = track_log(log, root, TrackOptions(force=True))
         assert report.status != "failed", report.summary()
@@ -49,9 +53,10 @@ def _only(reports, kind):
     return mine[0]
 
 
-@pytest.mark.parametrize("name", list(LOGS))
+@pytest.mark.parametrize("name", [name for name, (motion, _d, _e) in LOGS.items() if motion == "wave"])
 def test_tracked_well_before_the_event(tracked, name):
-    """The reference for the rest: before anything happens, the frames are tracked and under 10 cm."""
+    """The reference for the rest: before anything happens, the frames are tracked and under 10 cm (not
+    asked of walking, whose first frames may face the wrong way until the heading check turns them)."""
     ev, reports = tracked[name]
     start = reports[0].event_start_s
     t_s = (ev.truth_t_ns - ev.truth_t_ns[0]) / 1e9
@@ -82,18 +87,18 @@ def test_leave_recovered_within_one_second(tracked):
     assert rep.error_after_mm < 100.0
 
 
-def test_jump_is_detected(tracked):
-    """A jump the tracker cannot follow at once must be flagged (a frame "lost"): it may only go unflagged
-    when no frame after it is off by more than 10 cm."""
-    ev, reports = tracked["jump"]
-    rep = _only(reports, "jump")
-    t_s = (ev.truth_t_ns - ev.truth_t_ns[0]) / 1e9
-    after = frame_mean_errors(ev)[t_s >= rep.reference_s - 1e-6]
-    assert rep.lost_detected or float(after.max()) < 100.0, (rep, after.round())
+@pytest.mark.parametrize("name", JUMPS)
+def test_jump_is_detected_at_once(tracked, name):
+    """The model cannot follow a jump of 0.4 m in one frame: the jump's frame or the next is "lost" (the
+    support collapses, or the root moves too fast), so that the person is found again at once."""
+    rep = _only(tracked[name][1], "jump")
+    assert rep.lost_detected, rep
+    assert rep.first_lost_s is not None and rep.first_lost_s <= rep.reference_s + 0.15, rep
 
 
-def test_jump_recovered_within_one_second(tracked):
-    rep = _only(tracked["jump"][1], "jump")
+@pytest.mark.parametrize("name", JUMPS)
+def test_jump_recovered_within_one_second(tracked, name):
+    rep = _only(tracked[name][1], "jump")
     assert rep.recovery_s is not None, rep
     assert rep.recovery_s <= 1.0, rep
     assert rep.error_after_mm < 100.0

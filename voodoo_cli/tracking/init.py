@@ -23,6 +23,7 @@ from voodoo_cli.tracking.settings import Init
 __all__ = [
     "Person",
     "Placement",
+    "bend_forward",
     "estimate_floor",
     "find_person",
     "heading_hypotheses",
@@ -198,3 +199,44 @@ def place_body(
     rest = body.rest_limb2body()
     limb2fixed = np.stack([body2fixed @ rest[n] for n in body.limb_names])
     return Placement(body=body, body2fixed=body2fixed, limb2fixed=limb2fixed)
+
+
+def bend_forward(body: BodyModel, body2fixed: np.ndarray, pitch_rad: float) -> np.ndarray:
+    """The rest pose placed at `body2fixed` with the upper body bowed forward by `pitch_rad`: (L, 4, 4).
+
+    The root turns about its own origin (the hips' height) around the body's left axis; the limbs hanging
+    from its upper half keep their own direction when they hang down (arms: gravity) and turn with it when
+    they point up (head). The limbs attached to its lower half (legs) stay. Which child is which comes from
+    the rest pose, so any tree with a root-centred trunk works.
+    """
+    rest = body.rest_limb2body()
+    names = body.limb_names
+    root = body.limb(body.root)
+    origin = rest[body.root][:3, 3]
+    c, s = np.cos(pitch_rad), np.sin(pitch_rad)
+    turn = np.eye(4)
+    turn[:3, :3] = [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]  # about +y: +z tips towards +x (forward)
+    turn[:3, 3] = origin - turn[:3, :3] @ origin
+    parent = {n: body.limb(n).parent for n in names}
+
+    def branch(name: str) -> str | None:
+        """The child of the root whose subtree holds `name` (None for the root)."""
+        while parent[name] is not None and parent[name] != body.root:
+            name = parent[name]
+        return None if parent[name] is None else name
+
+    upper_z = origin[2] + 0.5 * root.length_m
+    out = []
+    for n in names:  # (a loop over limbs, not points)
+        top = branch(n)
+        if top is None:
+            out.append(body2fixed @ turn @ rest[n])
+        elif rest[top][2, 3] < upper_z:
+            out.append(body2fixed @ rest[n])
+        elif rest[top][2, 2] > 0.0:
+            out.append(body2fixed @ turn @ rest[n])
+        else:
+            moved = rest[n].copy()
+            moved[:3, 3] += (turn @ rest[top])[:3, 3] - rest[top][:3, 3]
+            out.append(body2fixed @ moved)
+    return np.stack(out)

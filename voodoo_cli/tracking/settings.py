@@ -103,6 +103,7 @@ class Loss:
     frames: int
     min_support: float
     max_speed_mps: float
+    collapse_ratio: float
 
 
 @dataclass(frozen=True)
@@ -127,6 +128,10 @@ class Init:
     hypothesis_steps: int
     score_tau_m: float
     max_score_m: float
+    bow_hypotheses_deg: tuple[float, ...]  # forward bows tried at the two best headings (empty: none)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "bow_hypotheses_deg", tuple(float(v) for v in self.bow_hypotheses_deg))
 
 
 @dataclass(frozen=True)

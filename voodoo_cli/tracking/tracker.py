@@ -20,7 +20,15 @@ from voodoo_cli.tracking.features import depth_only, sensor_limb_rows
 from voodoo_cli.tracking.fit_quality import ViewGrid, fit_score, surface_samples
 from voodoo_cli.tracking.heading import mirror_limbs, turn_around
 from voodoo_cli.tracking.icp import BodyTables, FrameInputs, IcpResult, body_tables, run_icp
-from voodoo_cli.tracking.init import estimate_floor, find_person, heading_hypotheses, horizontal_basis, place_body
+from voodoo_cli.tracking.init import (
+    Person,
+    bend_forward,
+    estimate_floor,
+    find_person,
+    heading_hypotheses,
+    horizontal_basis,
+    place_body,
+)
 from voodoo_cli.tracking.loss import LossMonitor, frame_is_bad
 from voodoo_cli.tracking.predict import predict
 from voodoo_cli.tracking.settings import TrackerSettings
@@ -67,6 +75,7 @@ class Tracker:
         self._viewpoint = np.array(cp.viewpoint_m) if cp.visible_side else None
         self._track_xyz: list[tuple[int, np.ndarray]] = []  # (stamp_ns, root position) of the recent frames
         self._backwards = 0  # frames in a row in which the person seemed to walk backwards
+        self._recent_support: list[float] = []  # support of the last good tracked frames (`_support_collapsed`)
 
     def _set_body(self, body: BodyModel) -> None:
         self.body = body
@@ -131,12 +140,19 @@ class Tracker:
         if rays_only:  # 2D-only: lost when no feature could be associated
             bad = result.n_rays == 0
         status = self._update_status(bad, initialising, reinit)
-        if status == "tracking" and not initialising and self._implausible_jump(int(stamp_ns), poses):
-            # no person moves like that between two frames: the person jumped in the data or the model was
-            # carried off; lose the track at once and find the person again
+        if status == "tracking" and not initialising and (
+            self._implausible_jump(int(stamp_ns), poses) or self._support_collapsed(support)
+        ):
+            # no person moves like that between two frames, and a person does not vanish from under a model
+            # that fitted well a frame ago: the person jumped in the data or the model was carried off; lose
+            # the track at once and find the person again
             status, bad = "lost", True
             self._lost = True
             self._history.clear()
+        if status == "lost" or initialising:
+            self._recent_support.clear()
+        elif not bad:
+            self._recent_support = [*self._recent_support[-(_HISTORY - 1) :], support]
         if not bad:
             self._good_poses = poses
         if status == "tracking" and not rays_only:  # (a 2D-only track's root drifts: no heading from it)
@@ -244,10 +260,21 @@ class Tracker:
         cluster = np.ascontiguousarray(person.points_xyz[:: max(1, len(person.points_xyz) // 600)].T)
         view = ViewGrid(points, B)
         fitted, scores = [], []
-        for start in starts:
-            frame, _, _ = self.prepare_frame(points, weights, measurements, start)
-            fitted.append(run_icp(start, frame, self.tables, s, s.init.hypothesis_steps, self.clock).limb2fixed)
-            scores.append(fit_score(cluster, view, fitted[-1], self.tables.params, self._samples, s.init.score_tau_m))
+
+        def try_starts(candidates: list[np.ndarray]) -> None:
+            for start in candidates:
+                frame, _, _ = self.prepare_frame(points, weights, measurements, start)
+                fitted.append(run_icp(start, frame, self.tables, s, s.init.hypothesis_steps, self.clock).limb2fixed)
+                scores.append(fit_score(cluster, view, fitted[-1], self.tables.params, self._samples,
+                                        s.init.score_tau_m))  # fmt: skip
+
+        try_starts(starts)
+        if s.init.bow_hypotheses_deg:
+            # a standing model does not find a person who is bowing (the torso would have to turn through
+            # tens of degrees against the legs within a few steps): the two best headings again, bowed
+            order = np.argsort([sc.total_m for sc in scores])[:2]
+            headings = [self._yaw_of(fitted[i][self._root], placement.body2fixed) for i in order]
+            try_starts(self._bowed_starts(person, headings, s.init.bow_hypotheses_deg))
         # Depth alone hardly tells a person's front from their back (the fits of yaw and yaw + 180 degrees
         # score within a millimetre): among the near-best fits take the one facing the sensor the most, or
         # on a re-initialisation the one closest to the last track's heading. Walking then settles the
@@ -260,6 +287,27 @@ class Tracker:
         if total[best] > s.init.max_score_m or scores[best].support < s.loss.min_support:
             return None
         return fitted[best]
+
+    def _bowed_starts(self, person: Person, headings: list[float], pitches_deg: tuple[float, ...]) -> list[np.ndarray]:
+        """Start poses (L, 4, 4) bowed forward by each of `pitches_deg` at each of `headings` (rad, relative
+        to facing the sensor). A bowing person's upper body leans out over the feet: the body stands where
+        the points of its lower half are (below the rest model's root), not at the whole cluster's middle."""
+        s = self.settings
+        low_z = self.body.rest_limb2body()[self.body.root][2, 3]
+        height = person.points_xyz @ self.up_fixed - person.floor
+        lower = person.points_xyz[height < low_z]
+        if len(lower) < 20:
+            lower = person.points_xyz
+        out = []
+        for yaw in headings:
+            whole = place_body(self.body, person.points_xyz, person.floor, self.up_fixed, s.init, yaw_rad=yaw,
+                               floor_seen=person.floor_seen, scale=False).body2fixed  # fmt: skip
+            feet = place_body(self.body, lower, person.floor, self.up_fixed, s.init, yaw_rad=yaw,
+                              floor_seen=person.floor_seen, scale=False).body2fixed  # fmt: skip
+            shift = feet[:3, 3] - whole[:3, 3]
+            whole[:3, 3] += shift - (shift @ self.up_fixed) * self.up_fixed
+            out += [bend_forward(self.body, whole, np.deg2rad(p)) for p in pitches_deg]
+        return out
 
     def _check_heading(self, stamp_ns: int, poses: np.ndarray) -> np.ndarray:
         """Turn the model's front to the back when the person walks backwards (DESIGN.md: front and back
@@ -305,6 +353,15 @@ class Tracker:
         dt = (stamp_ns - t_last) * 1e-9
         # (stamps less than a millisecond apart are frame numbers, not times: no speed to judge)
         return bool(dt >= 1e-3 and np.linalg.norm(poses[self._root, :3, 3] - last[self._root, :3, 3]) > limit * dt)
+
+    def _support_collapsed(self, support: float) -> bool:
+        """The support fell below `loss.min_support` and below `loss.collapse_ratio` times the median of the
+        last good frames' (a jump of the person, or of the model: 0.7 -> 0.2 in one frame; tracking through
+        fast motion or partial occlusion loses at most about a third of it from one frame to the next)."""
+        ratio = self.settings.loss.collapse_ratio
+        if ratio <= 0 or not self._recent_support:
+            return False
+        return bool(support < self.settings.loss.min_support and support < ratio * np.median(self._recent_support))
 
     def _support(self, points: np.ndarray, poses: np.ndarray) -> float:
         """Fraction of the model's visible surface that the sensor saw where the model is (0..1).
