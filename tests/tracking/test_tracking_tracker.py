@@ -246,3 +246,33 @@ def test_init_overrides_the_start_and_empty_frames_do_not_crash(human):
     r = tracker.track(1, measurements(render(human, truth)), init=truth)
     assert r.status == "tracking"
     assert max(joint_errors(human, r.limb2fixed, truth).values()) < 0.01
+
+
+def _bowed(body, body2fixed, pitch_rad):
+    """The person bowing forward by `pitch_rad` at the hips, legs and upper arms vertical."""
+    o = body.rest_limb2body()[body.root][:3, 3]
+    c, s = np.cos(pitch_rad), np.sin(pitch_rad)
+    tip = np.eye(4)
+    tip[:3, :3] = [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]  # the body's +z towards its +x (forward)
+    tip[:3, 3] = o - tip[:3, :3] @ o
+    back = {f"{side}_{j}": np.array(v) for side in "lr" for j, v in
+            (("hip", [-pitch_rad, 0.0, 0.0]), ("shoulder", [0.0, -pitch_rad, 0.0]))}  # fmt: skip
+    truth = pose_body(body, body2fixed @ tip, back)
+    assert abs(truth["l_lower_leg"][2, 2] + 1.0) < 1e-6 and abs(truth["l_upper_arm"][2, 2] + 1.0) < 1e-6
+    return truth
+
+
+def test_reinitialised_on_a_person_who_comes_back_bowing(human):
+    """A person who comes back into view bowed 55 degrees: the bowed hypotheses (`init.bow_hypotheses_deg`)
+    find the person at once (with upright hypotheses only, `[]`, no start fits and the frames stay lost)."""
+    rng = np.random.default_rng(23)
+    upright = pose_body(human, facing_camera(2.6))
+    truth = _bowed(human, facing_camera(2.6), np.deg2rad(55.0))
+    floor_only = _scene(human, upright, rng, clutter=False)[len(render(human, upright)) :]
+    frames = [_scene(human, upright, rng, clutter=False) for _ in range(3)] + [floor_only] * 4
+    frames += [_scene(human, truth, rng, clutter=False) for _ in range(2)]
+    tracker = Tracker(human, load_settings())
+    results = [tracker.track(i, measurements(p)) for i, p in enumerate(frames)]
+    assert [r.status for r in results[:3]] == ["tracking"] * 3
+    assert [r.status for r in results[7:]] == ["reinitialised", "tracking"]
+    assert np.mean(list(joint_errors(human, results[-1].limb2fixed, truth).values())) < 0.06

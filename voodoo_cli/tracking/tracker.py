@@ -141,7 +141,7 @@ class Tracker:
             bad = result.n_rays == 0
         status = self._update_status(bad, initialising, reinit)
         if status == "tracking" and not initialising and (
-            self._implausible_jump(int(stamp_ns), poses) or self._support_collapsed(support)
+            self._implausible_jump(int(stamp_ns), poses) or self._support_collapsed(support, counts[0])
         ):
             # no person moves like that between two frames, and a person does not vanish from under a model
             # that fitted well a frame ago: the person jumped in the data or the model was carried off; lose
@@ -354,14 +354,16 @@ class Tracker:
         # (stamps less than a millisecond apart are frame numbers, not times: no speed to judge)
         return bool(dt >= 1e-3 and np.linalg.norm(poses[self._root, :3, 3] - last[self._root, :3, 3]) > limit * dt)
 
-    def _support_collapsed(self, support: float) -> bool:
+    def _support_collapsed(self, support: float, n_body_box: int) -> bool:
         """The support fell below `loss.min_support` and below `loss.collapse_ratio` times the median of the
         last good frames' (a jump of the person, or of the model: 0.7 -> 0.2 in one frame; tracking through
-        fast motion or partial occlusion loses at most about a third of it from one frame to the next)."""
-        ratio = self.settings.loss.collapse_ratio
-        if ratio <= 0 or not self._recent_support:
+        fast motion or partial occlusion loses at most about a third of it from one frame to the next),
+        while the body box still holds `loss.min_points` points: the data is there, not where the model is.
+        (A frame without data, a dropout or the person gone, is left to the `loss.frames` count.)"""
+        loss = self.settings.loss
+        if loss.collapse_ratio <= 0 or not self._recent_support or n_body_box < loss.min_points:
             return False
-        return bool(support < self.settings.loss.min_support and support < ratio * np.median(self._recent_support))
+        return bool(support < loss.min_support and support < loss.collapse_ratio * np.median(self._recent_support))
 
     def _support(self, points: np.ndarray, poses: np.ndarray) -> float:
         """Fraction of the model's visible surface that the sensor saw where the model is (0..1).
