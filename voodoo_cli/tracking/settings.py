@@ -104,6 +104,7 @@ class Loss:
     min_support: float
     max_speed_mps: float
     min_in_view: float  # the share of the model's sensor-facing surface inside the depth sensor's view
+    collapse_ratio: float
 
 
 @dataclass(frozen=True)
@@ -129,6 +130,10 @@ class Init:
     score_tau_m: float
     max_score_m: float
     at_view_edge: bool  # start on a cluster cut by the side of the view (scored on what the sensor sees)
+    bow_hypotheses_deg: tuple[float, ...]  # forward bows tried at the two best headings (empty: none)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "bow_hypotheses_deg", tuple(float(v) for v in self.bow_hypotheses_deg))
 
 
 @dataclass(frozen=True)
