@@ -27,7 +27,15 @@ import numpy as np
 from voodoo_cli.model.body import BodyModel
 from voodoo_cli.sensors.types import Measurements
 
-__all__ = ["FeatureTable", "associate_rays", "depth_only", "feature_table", "ray_targets", "sensor_limb_rows"]
+__all__ = [
+    "FeatureTable",
+    "associate_rays",
+    "depth_only",
+    "feature_table",
+    "ray_targets",
+    "sensor_limb_rows",
+    "without_rays",
+]
 
 SKIN_TARGETS = ("face", "l_hand", "r_hand")
 HAND_TARGETS = ("l_hand", "r_hand")
@@ -193,4 +201,21 @@ def depth_only(measurements: Measurements) -> Measurements:
         points_xyz=measurements.points_xyz[keep],
         point_weights=measurements.point_weights[keep],
         point_sensor=measurements.point_sensor[keep],
+    )
+
+
+def without_rays(measurements: Measurements) -> Measurements:
+    """`measurements` without their 2D feature rays: for fitting arm postures at the initialisation, which are
+    scored by the depth fit alone, so that a hand is not drawn to a skin-coloured blob that is not a hand (a
+    print on the shirt, another person's face) before the depth has placed the arm."""
+    if not measurements.n_rays:
+        return measurements
+    return replace(
+        measurements,
+        ray_origins_xyz=np.zeros((0, 3)),
+        ray_directions_xyz=np.zeros((0, 3)),
+        ray_weights=np.zeros(0),
+        ray_features=(),
+        ray_sizes_px=np.zeros(0),
+        ray_ranges_m=None if measurements.ray_ranges_m is None else np.zeros(0),
     )

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["mirror_limbs", "turn_around"]
+__all__ = ["face_seen", "mirror_limbs", "turn_around"]
 
 _HALF_TURN_Z = np.diag([-1.0, -1.0, 1.0, 1.0])  # 180 degrees about the limb frame's z axis
 
@@ -32,3 +32,32 @@ def mirror_limbs(names: tuple[str, ...]) -> np.ndarray:
 def turn_around(limb2fixed: np.ndarray, mirror: np.ndarray) -> np.ndarray:
     """(L, 4, 4) poses with front and back exchanged (see the module docstring); surfaces unchanged."""
     return limb2fixed[mirror] @ _HALF_TURN_Z
+
+
+def face_seen(
+    face_xyz: np.ndarray,
+    origins: np.ndarray,
+    dirs: np.ndarray,
+    features: tuple[str, ...],
+    ranges: np.ndarray | None,
+    gate_m: float,
+    range_tolerance_m: float,
+) -> np.ndarray | None:
+    """The origin (3,) of a face or skin ray passing within `gate_m` of the face point `face_xyz` (3,),
+    or None. A skin blob where the head is means the face is what the camera sees there (the back of a
+    head shows hair); where the blob's range was measured it must agree with the point's. `origins`,
+    `dirs` (M, 3), `ranges` (M,) NaN where unknown."""
+    rows = np.array([f in ("skin", "face") for f in features], dtype=bool)
+    if not rows.any():
+        return None
+    o, d = origins[rows], dirs[rows]
+    v = face_xyz[None, :] - o
+    along = np.einsum("mk,mk->m", v, d)
+    dist = np.linalg.norm(v - np.maximum(along, 0.0)[:, None] * d, axis=1)
+    ok = (along > 0.0) & (dist <= gate_m)
+    if ranges is not None:
+        r = np.asarray(ranges, dtype=float).reshape(-1)[rows]
+        ok &= ~np.isfinite(r) | (np.abs(along - r) <= range_tolerance_m)
+    if not ok.any():
+        return None
+    return o[int(np.argmin(np.where(ok, dist, np.inf)))]

@@ -15,10 +15,11 @@ import numpy as np
 
 from voodoo_cli.model.body import BodyModel
 from voodoo_cli.sensors.types import Measurements
+from voodoo_cli.tracking.arm_postures import ARM_POSTURES, arm_sides, pose_arm
 from voodoo_cli.tracking.boxes import PointGroups, body_box_mask, candidate_pairs, downsample, resolve_overlap
-from voodoo_cli.tracking.features import depth_only, sensor_limb_rows
+from voodoo_cli.tracking.features import depth_only, sensor_limb_rows, without_rays
 from voodoo_cli.tracking.fit_quality import ViewGrid, fit_score, surface_samples
-from voodoo_cli.tracking.heading import mirror_limbs, turn_around
+from voodoo_cli.tracking.heading import face_seen, mirror_limbs, turn_around
 from voodoo_cli.tracking.icp import BodyTables, FrameInputs, IcpResult, body_tables, run_icp
 from voodoo_cli.tracking.init import estimate_floor, find_person, heading_hypotheses, horizontal_basis, place_body
 from voodoo_cli.tracking.loss import LossMonitor, frame_is_bad
@@ -98,7 +99,9 @@ class Tracker:
             start = np.stack([np.asarray(init[n], dtype=float) for n in self.body.limb_names])
             initialising = True
             self._history.clear()
-        elif self._poses is None or self._lost:
+        elif self._poses is None or self._lost or self._stale(int(stamp_ns)):
+            reinit = self._lost or self._poses is not None  # (a frame long after the last: a fresh start)
+            self._history.clear()
             init_m = depth_only(measurements)  # a laser's single line of points does not find a person (features.py)
             if init_m is measurements:
                 start = self._initialise(points, weights, measurements)
@@ -107,7 +110,6 @@ class Tracker:
             if start is None:
                 return self._lost_result(stamp_ns, t_start)
             initialising = True
-            reinit = self._lost
         else:
             # without 3D data nothing would correct a wrong prediction: a rays-only frame starts where the last ended
             start = None if rays_only else predict(self._history, stamp_ns, s.prediction.mode, s.prediction.gain,
@@ -256,10 +258,67 @@ class Tracker:
         near_best = np.flatnonzero(total <= total.min() * (1.0 + _HEADING_TIE))
         agree = [np.cos(self._yaw_of(fitted[i][self._root], placement.body2fixed) - ref) for i in near_best]
         best = int(near_best[int(np.argmax(agree))])
-        self.init_score = scores[best]
-        if total[best] > s.init.max_score_m or scores[best].support < s.loss.min_support:
+        poses, score = self._face_front(fitted[best], measurements), scores[best]
+        if s.init.arm_hypotheses:
+            poses, score = self._arm_postures(poses, score, points, weights, measurements, cluster, view)
+        self.init_score = score
+        if score.total_m > s.init.max_score_m or score.support < s.loss.min_support:
             return None
-        return fitted[best]
+        return poses
+
+    def _face_front(self, poses: np.ndarray, measurements: Measurements) -> np.ndarray:
+        """`poses` turned around (`turn_around`) when the colour camera sees a face where the head is but
+        the model's front faces away from that camera (depth alone hardly tells front from back)."""
+        gate = self.settings.init.face_gate_m
+        face = self.body.features.get("face")
+        if gate <= 0 or face is None or not measurements.ray_features:
+            return poses
+        T = poses[self._limb_of[face.limb]]
+        face_xyz = T[:3, :3] @ face.position_m + T[:3, 3]
+        origin = face_seen(face_xyz, np.asarray(measurements.ray_origins_xyz, dtype=float).reshape(-1, 3),
+                           np.asarray(measurements.ray_directions_xyz, dtype=float).reshape(-1, 3),
+                           tuple(measurements.ray_features), measurements.ray_ranges_m, gate,
+                           float(measurements.range_tolerance_m))  # fmt: skip
+        if origin is None:
+            return poses
+        up = self.up_fixed
+        to_camera = origin - face_xyz
+        fwd = self._forward(poses)
+        return turn_around(poses, self._mirror) if fwd @ (to_camera - (to_camera @ up) * up) < 0.0 else poses
+
+    def _arm_postures(self, poses, score, points, weights, measurements, cluster, view):
+        """Each side's arm started from every posture of `ARM_POSTURES` (the other side as fitted so far),
+        fitted by `init.hypothesis_steps` ICP steps and scored like the headings; the best per side is kept
+        when it beats the fit so far. Returns (poses (L, 4, 4), its FitScore)."""
+        s = self.settings
+        measurements = without_rays(measurements)
+        for side in arm_sides(self.body):
+            best_poses, best_score = poses, score
+            for name in ARM_POSTURES:
+                start = pose_arm(self.body, poses, side, name)
+                frame, _, _ = self.prepare_frame(points, weights, measurements, start)
+                fit = run_icp(start, frame, self.tables, s, s.init.hypothesis_steps, self.clock).limb2fixed
+                sc = fit_score(cluster, view, fit, self.tables.params, self._samples, s.init.score_tau_m)
+                if sc.total_m < best_score.total_m:
+                    best_poses, best_score = fit, sc
+            poses, score = best_poses, best_score
+        return poses, score
+
+    def _forward(self, poses: np.ndarray) -> np.ndarray:
+        """(3,) the root limb's forward axis, horizontal, unit."""
+        up = self.up_fixed
+        rest = self.body.rest_limb2body()[self.body.root]
+        fwd = (poses[self._root] @ np.linalg.inv(rest))[:3, 0]
+        fwd = fwd - (fwd @ up) * up
+        return fwd / max(np.linalg.norm(fwd), 1e-9)
+
+    def _stale(self, stamp_ns: int) -> bool:
+        """The last tracked frame is more than `init.max_gap_s` ago: its pose says nothing about this one."""
+        gap = self.settings.init.max_gap_s
+        if gap <= 0 or not self._history:
+            return False
+        dt = (stamp_ns - self._history[-1][0]) * 1e-9
+        return dt > gap
 
     def _check_heading(self, stamp_ns: int, poses: np.ndarray) -> np.ndarray:
         """Turn the model's front to the back when the person walks backwards (DESIGN.md: front and back

@@ -1,0 +1,111 @@
+"""Arm posture hypotheses for the initialisation (the rest model's arms hang down; a person's may not).
+
+A few ICP steps from arms hanging down do not reach an arm held out or a hand on the hip: the arm's points
+lie outside its limb box and are taken by the torso, or the bands hold the arm by the side. So the
+initialisation also starts each side's arm from a handful of typical postures, fits each and keeps the
+best per side (`Tracker._initialise`). A posture is two directions in the body frame (x forward, y left,
+z up): the upper arm's (shoulder to elbow) and the lower arm's (elbow to hand), given for the left side;
+the right side is its mirror image (y negated).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from voodoo_cli.model.body import BodyModel
+
+__all__ = ["ARM_POSTURES", "arm_sides", "pose_arm"]
+
+
+def _unit(*v: float) -> np.ndarray:
+    a = np.array(v, dtype=float)
+    return a / np.linalg.norm(a)
+
+
+# name -> (upper arm direction, lower arm direction), left side, body frame
+ARM_POSTURES: dict[str, tuple[np.ndarray, np.ndarray]] = {
+    "down": (_unit(0, 0, -1), _unit(0, 0, -1)),
+    "raised_sideways": (_unit(0, 0.94, -0.34), _unit(0, 0.94, -0.34)),  # abducted about 70 degrees
+    "hand_on_hip": (_unit(-0.25, 0.65, -0.7), _unit(0.25, -0.75, -0.6)),  # elbow out and back, hand at the waist
+    "forearm_forward": (_unit(0, 0.05, -1), _unit(1, 0, 0)),  # elbow bent 90 degrees
+    "forearm_forward_out": (_unit(0, 0.15, -1), _unit(0.7, 0.7, 0)),  # the same, forearm turned outwards
+    "arm_forward": (_unit(1, 0.1, -0.3), _unit(1, 0.1, -0.3)),  # pointing
+}
+
+
+def arm_sides(body: BodyModel) -> dict[str, tuple[int, int]]:
+    """Side ("l", "r") -> (upper arm, lower arm) limb indices, for the sides this body has (an upper arm
+    hanging from the root limb, a lower arm hanging from it)."""
+    idx = body.limb_index()
+    out = {}
+    for side in ("l", "r"):
+        up, low = f"{side}_upper_arm", f"{side}_lower_arm"
+        if up in idx and low in idx and body.limb(up).parent == body.root and body.limb(low).parent == up:
+            out[side] = (idx[up], idx[low])
+    return out
+
+
+def _descendants(body: BodyModel, limb: int) -> np.ndarray:
+    """(K,) indices of `limb` and every limb below it."""
+    names = body.limb_names
+    keep = [limb]
+    for i, n in enumerate(names):
+        p = body.limb(n).parent
+        while p is not None:
+            if names.index(p) == limb:
+                keep.append(i)
+                break
+            p = body.limb(p).parent
+    return np.array(sorted(set(keep)), dtype=np.intp)
+
+
+def _frame_along(z: np.ndarray, hinge: np.ndarray | None, rest_R: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation whose z is `z`; its y is the `hinge` axis when given (the elbow bends about the
+    limb's y, as in the rest pose), else the rest frame turned by the least rotation taking its z to `z`."""
+    if hinge is not None:
+        y = hinge - (hinge @ z) * z
+        y /= np.linalg.norm(y)
+        return np.column_stack([np.cross(y, z), y, z])
+    z0 = rest_R[:, 2]
+    axis = np.cross(z0, z)
+    s, c = np.linalg.norm(axis), float(z0 @ z)
+    if s < 1e-9:
+        return rest_R.copy() if c > 0 else rest_R @ np.diag([1.0, -1.0, -1.0])
+    k = axis / s
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    Q = np.eye(3) + s * K + (1 - c) * (K @ K)
+    return Q @ rest_R
+
+
+def pose_arm(body: BodyModel, limb2fixed: np.ndarray, side: str, posture: str) -> np.ndarray:
+    """(L, 4, 4) `limb2fixed` with one side's arm (and anything hanging from it) moved to `posture`
+    (`ARM_POSTURES`) about its shoulder, in the frame of the root limb's body (its rest pose undone)."""
+    up_i, low_i = arm_sides(body)[side]
+    rest = body.rest_limb2body()
+    body2fixed = limb2fixed[body.limb_names.index(body.root)] @ np.linalg.inv(rest[body.root])
+    Rb = body2fixed[:3, :3]
+    u, f = (d.copy() for d in ARM_POSTURES[posture])
+    if side == "r":
+        u[1], f[1] = -u[1], -f[1]
+    u, f = Rb @ u, Rb @ f
+    hinge = np.cross(u, f)
+    if np.linalg.norm(hinge) < 0.1:
+        hinge = None
+    else:
+        hinge /= np.linalg.norm(hinge)
+        rest_y = Rb @ rest[body.limb_names[up_i]][:3, 1]
+        hinge = hinge if hinge @ rest_y >= 0 else -hinge
+    out = limb2fixed.copy()
+    shoulder = limb2fixed[up_i, :3, 3]
+    T_up = np.eye(4)
+    T_up[:3, :3] = _frame_along(u, hinge, Rb @ rest[body.limb_names[up_i]][:3, :3])
+    T_up[:3, 3] = shoulder
+    T_low = np.eye(4)
+    T_low[:3, :3] = _frame_along(f, hinge, Rb @ rest[body.limb_names[low_i]][:3, :3])
+    T_low[:3, 3] = shoulder + body.limb(body.limb_names[up_i]).length_m * u
+    below = _descendants(body, low_i)
+    # the upper arm alone, then the lower arm with whatever it carries (a held box), rigidly
+    out[up_i] = T_up
+    move = T_low @ np.linalg.inv(limb2fixed[low_i])
+    out[below] = move[None] @ limb2fixed[below]
+    return out
