@@ -129,7 +129,7 @@ class Init:
     max_score_m: float
     max_gap_s: float = 0.0  # frames further apart start afresh (0: never)
     face_gate_m: float = 0.0  # a skin blob this near the face point: the front faces the camera (0: off)
-    arm_hypotheses: bool = False  # try arm postures per side after the heading
+    arm_hypotheses: str = "never"  # "never" | "after_gap" | "always": try arm postures per side after the heading
 
 
 @dataclass(frozen=True)

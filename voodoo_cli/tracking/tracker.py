@@ -31,6 +31,7 @@ __all__ = ["Tracker"]
 
 _HISTORY = 3
 _HEADING_TIE = 0.03  # initialisation fits whose scores are within 3 % of the best are a tie (front / back)
+_POSTURE_MARGIN = 0.05  # an arm posture hypothesis must score this much (relative) better than the arm down
 
 
 
@@ -100,13 +101,15 @@ class Tracker:
             initialising = True
             self._history.clear()
         elif self._poses is None or self._lost or self._stale(int(stamp_ns)):
-            reinit = self._lost or self._poses is not None  # (a frame long after the last: a fresh start)
+            after_gap = not self._lost and self._poses is not None  # a frame long after the last: a fresh start
+            reinit = self._lost or after_gap
             self._history.clear()
             init_m = depth_only(measurements)  # a laser's single line of points does not find a person (features.py)
             if init_m is measurements:
-                start = self._initialise(points, weights, measurements)
+                start = self._initialise(points, weights, measurements, after_gap)
             else:
-                start = self._initialise(np.ascontiguousarray(init_m.points_xyz.T), init_m.point_weights, init_m)
+                start = self._initialise(np.ascontiguousarray(init_m.points_xyz.T), init_m.point_weights, init_m,
+                                         after_gap)  # fmt: skip
             if start is None:
                 return self._lost_result(stamp_ns, t_start)
             initialising = True
@@ -202,7 +205,9 @@ class Tracker:
         return frame, counts, {"body_box": t1 - t0, "limb_boxes": t2 - t1, "downsampling": t3 - t2}
 
     # --- initialisation -----------------------------------------------------------------------
-    def _initialise(self, points: np.ndarray, weights: np.ndarray, measurements: Measurements) -> np.ndarray | None:
+    def _initialise(
+        self, points: np.ndarray, weights: np.ndarray, measurements: Measurements, after_gap: bool = False
+    ) -> np.ndarray | None:
         """Start poses (L, 4, 4) for a first or re-initialised frame, or None when no person is found.
 
         The person's cluster gets the rest model at every heading hypothesis, each fitted by a few ICP
@@ -213,6 +218,10 @@ class Tracker:
         jumped or came back usually still stands the same way) and the last heading. A cluster cut by the
         side of the view, or a best fit scoring worse than `init.max_score_m`, is no start: the frame is
         lost and the next one tries again.
+
+        Then the colour camera's face blob may turn the fit around (`_face_front`), and each arm may be
+        re-started from typical postures (`_arm_postures`; `init.arm_hypotheses`: by default only when
+        `after_gap`, a frame more than `init.max_gap_s` after the last one).
         """
         s = self.settings
         first = self._good_poses is None
@@ -259,7 +268,8 @@ class Tracker:
         agree = [np.cos(self._yaw_of(fitted[i][self._root], placement.body2fixed) - ref) for i in near_best]
         best = int(near_best[int(np.argmax(agree))])
         poses, score = self._face_front(fitted[best], measurements), scores[best]
-        if s.init.arm_hypotheses:
+        arms = s.init.arm_hypotheses
+        if (arms == "always" and not self._lost) or (arms == "after_gap" and after_gap):
             poses, score = self._arm_postures(poses, score, points, weights, measurements, cluster, view)
         self.init_score = score
         if score.total_m > s.init.max_score_m or score.support < s.loss.min_support:
@@ -288,20 +298,24 @@ class Tracker:
 
     def _arm_postures(self, poses, score, points, weights, measurements, cluster, view):
         """Each side's arm started from every posture of `ARM_POSTURES` (the other side as fitted so far),
-        fitted by `init.hypothesis_steps` ICP steps and scored like the headings; the best per side is kept
-        when it beats the fit so far. Returns (poses (L, 4, 4), its FitScore)."""
+        fitted by `init.hypothesis_steps` ICP steps (depth only: `without_rays`) and scored like the
+        headings. The fit so far or the arm hanging down, whichever scores better, is kept unless another
+        posture scores `_POSTURE_MARGIN` better: a forearm held in front of the torso explains a view of
+        the torso almost as well as one hanging by it, and the depth has to say clearly that the arm is
+        elsewhere. Returns (poses (L, 4, 4), its FitScore)."""
         s = self.settings
         measurements = without_rays(measurements)
         for side in arm_sides(self.body):
-            best_poses, best_score = poses, score
+            fits = [(poses, score)]
             for name in ARM_POSTURES:
                 start = pose_arm(self.body, poses, side, name)
                 frame, _, _ = self.prepare_frame(points, weights, measurements, start)
                 fit = run_icp(start, frame, self.tables, s, s.init.hypothesis_steps, self.clock).limb2fixed
-                sc = fit_score(cluster, view, fit, self.tables.params, self._samples, s.init.score_tau_m)
-                if sc.total_m < best_score.total_m:
-                    best_poses, best_score = fit, sc
-            poses, score = best_poses, best_score
+                fits.append((fit, fit_score(cluster, view, fit, self.tables.params, self._samples, s.init.score_tau_m)))
+            conservative = [fits[0]] + [f for f, n in zip(fits[1:], ARM_POSTURES) if n == "down"]
+            plain = min(conservative, key=lambda f: f[1].total_m)
+            best = min(fits, key=lambda f: f[1].total_m)
+            poses, score = best if best[1].total_m < plain[1].total_m * (1.0 - _POSTURE_MARGIN) else plain
         return poses, score
 
     def _forward(self, poses: np.ndarray) -> np.ndarray:

@@ -1,0 +1,161 @@
+"""Initialisation on poses the rest model does not start near: the face blob decides front and back, arm
+posture hypotheses reach a raised arm, and a frame long after the last one is initialised afresh.
+
+Synthetic one-frame views (`tracking_synth.render`: a depth camera at 1.2 m looking along +x) of the
+default human; the face ray, where used, goes from the camera through the model's face point."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from tracking_synth import CAMERA_XYZ, facing_camera, measurements, pose_body, render
+
+from voodoo_cli.model import load_body_model
+from voodoo_cli.tracking import Tracker, load_settings
+from voodoo_cli.tracking.arm_postures import ARM_POSTURES, arm_sides, pose_arm
+from voodoo_cli.tracking.heading import face_seen, mirror_limbs, turn_around
+
+
+@pytest.fixture(scope="module")
+def human():
+    return load_body_model()
+
+
+def _scene(body, truth, noise_m=0.005):
+    """(N, 3) the person rendered, on a floor (the initialisation stands the model on it)."""
+    gx, gy = np.meshgrid(np.arange(1.0, 5.0, 0.05), np.arange(-2.0, 2.0, 0.05))
+    floor = np.column_stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)])
+    return np.concatenate([render(body, truth, noise_m=noise_m, rng=np.random.default_rng(3)), floor])
+
+
+def _stack(body, poses):
+    return np.stack([poses[n] for n in body.limb_names])
+
+
+def _face_ray(body, poses, range_m=None):
+    face = body.features_xyz(poses)["face"]
+    d = face - CAMERA_XYZ
+    r = np.linalg.norm(d)
+    extra = dict(ray_origins_xyz=CAMERA_XYZ[None].copy(), ray_directions_xyz=(d / r)[None], ray_weights=np.ones(1),
+                 ray_features=("skin",), ray_sizes_px=np.full(1, 50.0))  # fmt: skip
+    extra["ray_ranges_m"] = np.array([r - 0.08 if range_m is None else range_m])
+    return extra
+
+
+def _forward_toward_camera(result) -> float:
+    """Cosine between the model's horizontal forward axis and the horizontal direction to the camera."""
+    torso = result.limb2fixed["torso"]
+    fwd = torso[:3, 0] * [1, 1, 0]
+    to_cam = (CAMERA_XYZ - torso[:3, 3]) * [1, 1, 0]
+    return float(fwd @ to_cam / np.linalg.norm(fwd) / np.linalg.norm(to_cam))
+
+
+# --- front / back from the face blob ---------------------------------------------------------------------
+
+
+def test_face_seen_needs_a_skin_ray_near_the_face_at_an_agreeing_range():
+    o, d = np.zeros((1, 3)), np.array([[1.0, 0.0, 0.0]])
+    face = np.array([2.0, 0.05, 0.0])
+    assert face_seen(face, o, d, ("skin",), np.array([1.93]), 0.12, 0.4) is not None
+    assert face_seen(face, o, d, ("skin",), None, 0.12, 0.4) is not None  # range unknown: not held against it
+    assert face_seen(face, o, d, ("skin",), np.array([4.0]), 0.12, 0.4) is None  # a poster behind him
+    beside = face + np.array([0.0, 0.3, 0.0])  # a hand beside the head
+    assert face_seen(beside, o, d, ("skin",), None, 0.12, 0.4) is None
+    assert face_seen(face, o, d, ("l_hand",), None, 0.12, 0.4) is None  # a labelled hand is no face
+
+
+def test_a_face_blob_turns_a_model_fitted_back_to_front(human):
+    """The fit of the person facing the camera, turned around (same surface, front to the back), is turned
+    back when a skin blob lies where the head is, and left as it is without one."""
+    tracker = Tracker(human, load_settings())
+    truth = pose_body(human, facing_camera(2.5, yaw_rad=0.5))
+    backwards = turn_around(_stack(human, truth), mirror_limbs(human.limb_names))
+    seen = measurements(render(human, truth), **_face_ray(human, truth))
+    turned = tracker._face_front(backwards, seen)
+    np.testing.assert_allclose(turned, _stack(human, truth), atol=1e-9)
+    assert tracker._face_front(backwards, measurements(render(human, truth))) is backwards
+    far = measurements(render(human, truth), **_face_ray(human, truth, range_m=5.0))
+    assert tracker._face_front(backwards, far) is backwards
+
+
+@pytest.mark.parametrize("yaw_deg", [0.0, 35.0])
+def test_the_first_frame_faces_the_camera_when_the_face_is_seen(human, yaw_deg):
+    truth = pose_body(human, facing_camera(2.6, yaw_rad=np.radians(yaw_deg)))
+    m = measurements(_scene(human, truth), **_face_ray(human, truth))
+    result = Tracker(human, load_settings()).track(0, m)
+    assert result.status == "tracking"
+    assert _forward_toward_camera(result) > np.cos(np.radians(yaw_deg + 25.0))
+
+
+# --- arm postures ----------------------------------------------------------------------------------------
+
+
+def test_pose_arm_places_the_arm_along_the_posture_from_the_shoulder(human):
+    rest = _stack(human, pose_body(human, facing_camera(2.5)))
+    assert set(arm_sides(human)) == {"l", "r"}
+    down = pose_arm(human, rest, "l", "down")
+    np.testing.assert_allclose(down, rest, atol=1e-9)
+    idx = human.limb_index()
+    body_R = facing_camera(2.5)[:3, :3]
+    for side, sign in (("l", 1.0), ("r", -1.0)):
+        for name, (u, f) in ARM_POSTURES.items():
+            posed = pose_arm(human, rest, side, name)
+            up, low = posed[idx[f"{side}_upper_arm"]], posed[idx[f"{side}_lower_arm"]]
+            mirror = np.array([1.0, sign, 1.0])
+            np.testing.assert_allclose(up[:3, 2], body_R @ (u * mirror), atol=1e-9)
+            np.testing.assert_allclose(low[:3, 2], body_R @ (f * mirror), atol=1e-9)
+            np.testing.assert_allclose(up[:3, 3], rest[idx[f"{side}_upper_arm"], :3, 3])  # about the shoulder
+            np.testing.assert_allclose(low[:3, 3], up[:3, 3] + human.limb(f"{side}_upper_arm").length_m * up[:3, 2])
+            other = "r" if side == "l" else "l"
+            np.testing.assert_allclose(posed[idx[f"{other}_lower_arm"]], rest[idx[f"{other}_lower_arm"]])
+
+
+def _wrist_errors(body, truth, settings):
+    """Wrist errors (m) of a frame 8 s after one of the person standing with the arms down elsewhere: a
+    fresh initialisation after the gap, where the arm postures are tried (`init.arm_hypotheses`)."""
+    tracker = Tracker(body, settings)
+    assert tracker.track(0, measurements(_scene(body, pose_body(body, facing_camera(3.0, 0.4))))).status == "tracking"
+    r = tracker.track(8_000_000_000, measurements(_scene(body, truth)))
+    assert r.status == "reinitialised"
+    true_j = body.joints_xyz(truth)
+    return [float(np.linalg.norm(r.joints_xyz[n] - true_j[n])) for n in ("l_radiocarpal", "r_radiocarpal")]
+
+
+def test_raised_arms_are_reached_by_the_arm_hypotheses(human):
+    """Left arm raised sideways about 75 degrees, right arm forward with the elbow bent: the initialised
+    model's wrists lie within 3 cm of the true ones with the posture hypotheses; from arms hanging down
+    they do not."""
+    rot = {"l_shoulder": np.array([1.3, 0.0, 0.0]), "r_shoulder": np.array([-0.6, 0.0, 0.0]),
+           "r_elbow": np.array([-1.2, 0.0, 0.0])}  # fmt: skip
+    truth = pose_body(human, facing_camera(2.6), rot)
+    with_postures = _wrist_errors(human, truth, load_settings())
+    without = _wrist_errors(human, truth, load_settings(overrides={"init.arm_hypotheses": "never"}))
+    assert max(with_postures) < 0.03, with_postures
+    assert max(without) > 0.06, without
+
+
+def test_an_arm_hanging_down_stays_down(human):
+    """Only the left arm raised: the right arm, hanging by the side, is not moved to a posture that explains
+    the torso's view about as well (a forearm in front of the torso)."""
+    truth = pose_body(human, facing_camera(2.6), {"l_shoulder": np.array([1.3, 0.0, 0.0])})
+    assert max(_wrist_errors(human, truth, load_settings())) < 0.03
+
+
+# --- a long gap ------------------------------------------------------------------------------------------
+
+
+def test_a_frame_long_after_the_last_is_initialised_afresh(human):
+    """Two frames 8 s apart, the person 0.6 m to the side with an arm raised: the second frame is
+    reinitialised (not started from the stale pose) and its raised arm is found by the heading fits alone
+    (arm postures off); with init.max_gap_s 0 it is not reinitialised."""
+    first = pose_body(human, facing_camera(2.6))
+    second = pose_body(human, facing_camera(2.8, lateral_m=0.6), {"l_shoulder": np.array([1.3, 0.0, 0.0])})
+    m1, m2 = measurements(_scene(human, first)), measurements(_scene(human, second))
+    true_j = human.joints_xyz(second)
+    for gap_s, status in ((1.0, "reinitialised"), (0.0, "tracking")):
+        tracker = Tracker(human, load_settings(overrides={"init.max_gap_s": gap_s, "init.arm_hypotheses": "never"}))
+        assert tracker.track(0, m1).status == "tracking"
+        r = tracker.track(8_000_000_000, m2)
+        assert r.status == status
+        if status == "reinitialised":
+            assert float(np.linalg.norm(r.joints_xyz["l_radiocarpal"] - true_j["l_radiocarpal"])) < 0.08
