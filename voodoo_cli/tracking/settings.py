@@ -131,6 +131,9 @@ class Init:
     max_score_m: float
     at_view_edge: bool  # start on a cluster cut by the side of the view (scored on what the sensor sees)
     bow_hypotheses_deg: tuple[float, ...]  # forward bows tried at the two best headings (empty: none)
+    max_gap_s: float = 0.0  # frames further apart start afresh (0: never)
+    face_gate_m: float = 0.0  # a skin blob this near the face point: the front faces the camera (0: off)
+    arm_hypotheses: str = "never"  # "never" | "after_gap" | "always": try arm postures per side after the heading
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "bow_hypotheses_deg", tuple(float(v) for v in self.bow_hypotheses_deg))

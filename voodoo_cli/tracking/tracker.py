@@ -15,10 +15,11 @@ import numpy as np
 
 from voodoo_cli.model.body import BodyModel
 from voodoo_cli.sensors.types import Measurements
+from voodoo_cli.tracking.arm_postures import ARM_POSTURES, arm_sides, pose_arm
 from voodoo_cli.tracking.boxes import PointGroups, body_box_mask, candidate_pairs, downsample, resolve_overlap
-from voodoo_cli.tracking.features import depth_only, sensor_limb_rows
+from voodoo_cli.tracking.features import depth_only, sensor_limb_rows, without_rays
 from voodoo_cli.tracking.fit_quality import FieldOfView, ViewGrid, fit_score, surface_samples
-from voodoo_cli.tracking.heading import mirror_limbs, turn_around
+from voodoo_cli.tracking.heading import face_seen, mirror_limbs, turn_around
 from voodoo_cli.tracking.icp import BodyTables, FrameInputs, IcpResult, body_tables, run_icp
 from voodoo_cli.tracking.init import (
     Person,
@@ -38,6 +39,9 @@ __all__ = ["Tracker"]
 
 _HISTORY = 3
 _HEADING_TIE = 0.03  # initialisation fits whose scores are within 3 % of the best are a tie (front / back)
+_FACE_AWAY_COSINE = -0.34  # the model's front more than 110 degrees away from the camera that sees the face
+_BOW_MARGIN = 0.1  # a bowed initialisation hypothesis must score this much (relative) better than upright ones
+_POSTURE_MARGIN = 0.05  # an arm posture hypothesis must score this much (relative) better than the arm down
 
 
 
@@ -115,12 +119,14 @@ class Tracker:
             start = np.stack([np.asarray(init[n], dtype=float) for n in self.body.limb_names])
             initialising = True
             self._history.clear()
-        elif self._poses is None or self._lost:
-            start = self._initialise_depth(points, weights, measurements)
+        elif self._poses is None or self._lost or self._stale(int(stamp_ns)):
+            after_gap = not self._lost and self._poses is not None  # a frame long after the last: a fresh start
+            reinit = self._lost or after_gap
+            self._history.clear()
+            start = self._initialise_depth(points, weights, measurements, after_gap=after_gap)
             if start is None:
                 return self._lost_result(stamp_ns, t_start)
             initialising = True
-            reinit = self._lost
         else:
             # without 3D data nothing would correct a wrong prediction: a rays-only frame starts where the last ended
             start = None if rays_only else predict(self._history, stamp_ns, s.prediction.mode, s.prediction.gain,
@@ -161,6 +167,9 @@ class Tracker:
             self._history.clear()
         if status == "lost" or initialising:
             self._recent_support.clear()
+            # a jump or a re-found person is no walk: the heading check starts its window afresh
+            self._track_xyz.clear()
+            self._backwards = 0
         elif not bad:
             self._recent_support = [*self._recent_support[-(_HISTORY - 1) :], support]
         if not bad:
@@ -229,16 +238,19 @@ class Tracker:
 
     # --- initialisation -----------------------------------------------------------------------
     def _initialise_depth(self, points: np.ndarray, weights: np.ndarray, measurements: Measurements,
-                          extra: np.ndarray | None = None, whole: bool = False) -> np.ndarray | None:
+                          extra: np.ndarray | None = None, whole: bool = False,
+                          after_gap: bool = False) -> np.ndarray | None:
         """`_initialise` on the depth camera's points only (a laser's single line of points does not find
         a person, features.py)."""
         init_m = depth_only(measurements)
         if init_m is measurements:
-            return self._initialise(points, weights, measurements, extra, whole)
-        return self._initialise(np.ascontiguousarray(init_m.points_xyz.T), init_m.point_weights, init_m, extra, whole)
+            return self._initialise(points, weights, measurements, extra, whole, after_gap)
+        return self._initialise(np.ascontiguousarray(init_m.points_xyz.T), init_m.point_weights, init_m, extra, whole,
+                                after_gap)  # fmt: skip
 
     def _initialise(self, points: np.ndarray, weights: np.ndarray, measurements: Measurements,
-                    extra: np.ndarray | None = None, whole: bool = False) -> np.ndarray | None:
+                    extra: np.ndarray | None = None, whole: bool = False,
+                    after_gap: bool = False) -> np.ndarray | None:
         """Start poses (L, 4, 4) for a first or re-initialised frame, or None when no person is found.
 
         The person's cluster gets the rest model at every heading hypothesis, each fitted by a few ICP
@@ -252,6 +264,10 @@ class Tracker:
         (`whole`), the tracked pose `extra` (L, 4, 4) among the hypotheses, the body rescaled if its size
         came from the partial view. A best fit scoring worse than `init.max_score_m` is no start: the
         frame is lost and the next one tries again.
+
+        Then the colour camera's face blob may turn the fit around (`_face_front`), and each arm may be
+        re-started from typical postures (`_arm_postures`; `init.arm_hypotheses`: by default only when
+        `after_gap`, a frame more than `init.max_gap_s` after the last one).
         """
         s = self.settings
         first = self._good_poses is None
@@ -305,6 +321,7 @@ class Tracker:
                                         s.init.score_tau_m, self._field))  # fmt: skip
 
         try_starts(starts)
+        n_upright = len(fitted)
         if s.init.bow_hypotheses_deg:
             # a standing model does not find a person who is bowing (the torso would have to turn through
             # tens of degrees against the legs within a few steps): the two best headings again, bowed
@@ -316,6 +333,9 @@ class Tracker:
         # on a re-initialisation the one closest to the last track's heading. Walking then settles the
         # rest (`_check_heading`).
         total = np.array([sc.total_m for sc in scores])
+        # a bowed fit must explain the view clearly better than the upright ones: on a partial view (a person
+        # walking in at the side) a bowed model fits the few points about as well
+        total[n_upright:] *= 1.0 + _BOW_MARGIN
         near_best = np.flatnonzero(total <= total.min() * (1.0 + _HEADING_TIE))
         # a tracked posture (the last good pose moved, the provisional track) agrees with the last heading by
         # construction: it wins the tie only when it is the best fit, else an arm it had wrong stays wrong
@@ -323,13 +343,84 @@ class Tracker:
         near_best = np.array([i for i in near_best if i < n_rest or i == best_i], dtype=np.intp)
         agree = [np.cos(self._yaw_of(fitted[i][self._root], placement.body2fixed) - ref) for i in near_best]
         best = int(near_best[int(np.argmax(agree))])
-        self.init_score = scores[best]
-        if (total[best] > s.init.max_score_m or scores[best].support < s.loss.min_support
-                or scores[best].in_view < s.loss.min_in_view):
+        # the face decides front / back only where nothing else does: a re-initialisation after a loss has
+        # the last heading (and walking its direction), and the skin of a neck or an ear seen past a head
+        # turned away lies where a face would (the walking jump of tests/accuracy/test_recovery.py)
+        poses, score = fitted[best], scores[best]
+        if first or after_gap:
+            poses = self._face_front(poses, measurements)
+        arms = s.init.arm_hypotheses
+        if (arms == "always" and not self._lost) or (arms == "after_gap" and after_gap):
+            poses, score = self._arm_postures(poses, score, points, weights, measurements, cluster, view)
+        self.init_score = score
+        if (score.total_m > s.init.max_score_m or score.support < s.loss.min_support
+                or score.in_view < s.loss.min_in_view):
             return None
         self._provisional = person.at_view_edge
         self._provisional_scale = person.at_view_edge and rescale
-        return fitted[best]
+        return poses
+
+    def _face_front(self, poses: np.ndarray, measurements: Measurements) -> np.ndarray:
+        """`poses` turned around (`turn_around`) when the colour camera sees a face where the head is but
+        the model's front faces away from that camera (depth alone hardly tells front from back)."""
+        gate = self.settings.init.face_gate_m
+        face = self.body.features.get("face")
+        if gate <= 0 or face is None or not measurements.ray_features:
+            return poses
+        T = poses[self._limb_of[face.limb]]
+        face_xyz = T[:3, :3] @ face.position_m + T[:3, 3]
+        origin = face_seen(face_xyz, np.asarray(measurements.ray_origins_xyz, dtype=float).reshape(-1, 3),
+                           np.asarray(measurements.ray_directions_xyz, dtype=float).reshape(-1, 3),
+                           tuple(measurements.ray_features), measurements.ray_ranges_m, gate,
+                           float(measurements.range_tolerance_m))  # fmt: skip
+        if origin is None:
+            return poses
+        up = self.up_fixed
+        to_camera = origin - face_xyz
+        to_camera -= (to_camera @ up) * up
+        fwd = self._forward(poses)
+        # a face seen in profile is skin-coloured too: only a model clearly facing away is turned around
+        away = fwd @ to_camera < _FACE_AWAY_COSINE * max(np.linalg.norm(to_camera), 1e-9)
+        return turn_around(poses, self._mirror) if away else poses
+
+    def _arm_postures(self, poses, score, points, weights, measurements, cluster, view):
+        """Each side's arm started from every posture of `ARM_POSTURES` (the other side as fitted so far),
+        fitted by `init.hypothesis_steps` ICP steps (depth only: `without_rays`) and scored like the
+        headings. The fit so far or the arm hanging down, whichever scores better, is kept unless another
+        posture scores `_POSTURE_MARGIN` better: a forearm held in front of the torso explains a view of
+        the torso almost as well as one hanging by it, and the depth has to say clearly that the arm is
+        elsewhere. Returns (poses (L, 4, 4), its FitScore)."""
+        s = self.settings
+        measurements = without_rays(measurements)
+        for side in arm_sides(self.body):
+            fits = [(poses, score)]
+            for name in ARM_POSTURES:
+                start = pose_arm(self.body, poses, side, name)
+                frame, _, _ = self.prepare_frame(points, weights, measurements, start)
+                fit = run_icp(start, frame, self.tables, s, s.init.hypothesis_steps, self.clock).limb2fixed
+                fits.append((fit, fit_score(cluster, view, fit, self.tables.params, self._samples, s.init.score_tau_m,
+                                             self._field)))  # fmt: skip
+            conservative = [fits[0]] + [f for f, n in zip(fits[1:], ARM_POSTURES) if n == "down"]
+            plain = min(conservative, key=lambda f: f[1].total_m)
+            best = min(fits, key=lambda f: f[1].total_m)
+            poses, score = best if best[1].total_m < plain[1].total_m * (1.0 - _POSTURE_MARGIN) else plain
+        return poses, score
+
+    def _forward(self, poses: np.ndarray) -> np.ndarray:
+        """(3,) the root limb's forward axis, horizontal, unit."""
+        up = self.up_fixed
+        rest = self.body.rest_limb2body()[self.body.root]
+        fwd = (poses[self._root] @ np.linalg.inv(rest))[:3, 0]
+        fwd = fwd - (fwd @ up) * up
+        return fwd / max(np.linalg.norm(fwd), 1e-9)
+
+    def _stale(self, stamp_ns: int) -> bool:
+        """The last tracked frame is more than `init.max_gap_s` ago: its pose says nothing about this one."""
+        gap = self.settings.init.max_gap_s
+        if gap <= 0 or not self._history:
+            return False
+        dt = (stamp_ns - self._history[-1][0]) * 1e-9
+        return dt > gap
 
     def _bowed_starts(self, person: Person, headings: list[float], pitches_deg: tuple[float, ...]) -> list[np.ndarray]:
         """Start poses (L, 4, 4) bowed forward by each of `pitches_deg` at each of `headings` (rad, relative
