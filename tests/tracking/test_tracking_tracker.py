@@ -23,7 +23,10 @@ from voodoo_cli.model import body_from_json, load_body_model, shipped_body_path
 from voodoo_cli.tracking import STAGES, STEP_STAGES, Tracker, load_settings
 from voodoo_cli.tracking.types import FrameResult
 
-CONVERGE = {"icp.epsilon_m": 0.0, "icp.max_steps": 40, "icp.init_steps": 40}
+# exact samples all around every limb (`surface_points`) are no one-sided view: matched to the closest
+# point, not to the side facing a sensor
+ALL_ROUND = {"closest_point.visible_side": False}
+CONVERGE = {"icp.epsilon_m": 0.0, "icp.max_steps": 40, "icp.init_steps": 40, **ALL_ROUND}
 
 
 @pytest.fixture(scope="module")
@@ -107,7 +110,8 @@ def _followed_rotation(body, rotvec, steps=80):
     rest = pose_body(body, np.eye(4))
     posed = pose_body(body, np.eye(4), {"elbow": np.asarray(rotvec, float)})
     pts = surface_points(body, {"upper_arm": rest["upper_arm"], "lower_arm": posed["lower_arm"]})
-    settings = load_settings(overrides={"icp.epsilon_m": 0.0, "icp.max_steps": steps, "icp.init_steps": steps,
+    settings = load_settings(overrides={**ALL_ROUND, "icp.epsilon_m": 0.0, "icp.max_steps": steps,
+                                        "icp.init_steps": steps,
                                         "downsampling.factor": 1.0,
                                         "downsampling.max_points_per_limb": 4000})  # fmt: skip
     r = Tracker(body, settings).track(0, measurements(pts), init=rest)

@@ -115,7 +115,8 @@ def test_tracker_with_visible_side_and_joint_prediction_stays_close():
     assert all(r.status == "tracking" for r in results)
 
 
-def test_visible_side_is_off_by_default():
+def test_visible_side_is_on_by_default():
+    """Depth sensors see one side of a person: the shipped settings match points on the visible side."""
     from voodoo_cli.tracking import load_settings
 
-    assert load_settings().closest_point.visible_side is False
+    assert load_settings().closest_point.visible_side is True

@@ -101,7 +101,10 @@ def render(
 
 
 def measurements(points_xyz: np.ndarray, **extra) -> Measurements:
+    """Depth points of the synthetic camera at `CAMERA_XYZ` (its position is the viewpoint of a one-sided
+    view, `closest_point.visible_side`)."""
     n = len(points_xyz)
+    extra.setdefault("viewpoint_xyz", CAMERA_XYZ.copy())
     return Measurements(
         points_xyz=np.asarray(points_xyz, dtype=float),
         point_weights=np.ones(n),

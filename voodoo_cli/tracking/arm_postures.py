@@ -30,6 +30,9 @@ ARM_POSTURES: dict[str, tuple[np.ndarray, np.ndarray]] = {
     "forearm_forward": (_unit(0, 0.05, -1), _unit(1, 0, 0)),  # elbow bent 90 degrees
     "forearm_forward_out": (_unit(0, 0.15, -1), _unit(0.7, 0.7, 0)),  # the same, forearm turned outwards
     "arm_forward": (_unit(1, 0.1, -0.3), _unit(1, 0.1, -0.3)),  # pointing
+    "waving": (_unit(0, 1, 0.2), _unit(0, 0.2, 1)),  # upper arm out sideways, forearm up (a wave, a greeting)
+    "raised_up": (_unit(0, 0.5, 0.87), _unit(0, 0.3, 0.95)),  # the arm up over the shoulder
+    "raised_diagonal": (_unit(0, 0.7, 0.7), _unit(0, 0.7, 0.7)),  # straight, up and out (hailing, pointing up)
 }
 
 

@@ -270,7 +270,10 @@ def run_icp(
         if frame.viewpoint is not None and frame.limb.size:
             # one-sided view: a seen point lies on the limb's side facing the sensor (visible_side.py)
             view = _to_limb(R, t, frame.limb, np.broadcast_to(frame.viewpoint[:, None], q.shape))
-            c, d, _ = front_side_points(q, c, d, params_rows, view)
+            # (which limb a point belongs to, and how much it pulls, stays with its plain distance: a point
+            # deep inside a limb that is far off, as in an initialisation hypothesis, would otherwise be
+            # handed to a neighbour or dropped, and the limb could not move onto its points)
+            c, _, _ = front_side_points(q, c, d, params_rows, view)
         keep = ((d <= max_d) & resolve_overlap(d, frame.limb, groups, policy, tables.adjacency, margin)) | ~frame.gated
         x_m, p_m, w_m, l_m = c[:, keep], q[:, keep], frame.weight[keep], frame.limb[keep]
         if robust > 0:

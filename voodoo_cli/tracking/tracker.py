@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
@@ -313,10 +314,12 @@ class Tracker:
         view = ViewGrid(points, B)
         fitted, scores = [], []
 
+        steps = s.init.hypothesis_steps
+
         def try_starts(candidates: list[np.ndarray]) -> None:
             for start in candidates:
-                frame, _, _ = self.prepare_frame(points, weights, measurements, start)
-                fitted.append(run_icp(start, frame, self.tables, s, s.init.hypothesis_steps, self.clock).limb2fixed)
+                frame = self._hypothesis_frame(points, weights, measurements, start)
+                fitted.append(run_icp(start, frame, self.tables, s, steps, self.clock).limb2fixed)
                 scores.append(fit_score(cluster, view, fitted[-1], self.tables.params, self._samples,
                                         s.init.score_tau_m, self._field))  # fmt: skip
 
@@ -350,8 +353,11 @@ class Tracker:
         if first or after_gap:
             poses = self._face_front(poses, measurements)
         arms = s.init.arm_hypotheses
-        if (arms == "always" and not self._lost) or (arms == "after_gap" and after_gap):
-            poses, score = self._arm_postures(poses, score, points, weights, measurements, cluster, view)
+        # (and when a provisional track first sees the whole person: its arms were fitted to part of them)
+        if (arms == "always" and not self._lost) or (arms != "never" and (after_gap or whole)):
+            # (the arms of a provisional track were fitted to part of the person: no benefit of the doubt)
+            poses, score = self._arm_postures(poses, score, points, weights, measurements, cluster, view,
+                                              0.0 if whole else _POSTURE_MARGIN)  # fmt: skip
         self.init_score = score
         if (score.total_m > s.init.max_score_m or score.support < s.loss.min_support
                 or score.in_view < s.loss.min_in_view):
@@ -383,11 +389,11 @@ class Tracker:
         away = fwd @ to_camera < _FACE_AWAY_COSINE * max(np.linalg.norm(to_camera), 1e-9)
         return turn_around(poses, self._mirror) if away else poses
 
-    def _arm_postures(self, poses, score, points, weights, measurements, cluster, view):
+    def _arm_postures(self, poses, score, points, weights, measurements, cluster, view, margin=_POSTURE_MARGIN):
         """Each side's arm started from every posture of `ARM_POSTURES` (the other side as fitted so far),
         fitted by `init.hypothesis_steps` ICP steps (depth only: `without_rays`) and scored like the
         headings. The fit so far or the arm hanging down, whichever scores better, is kept unless another
-        posture scores `_POSTURE_MARGIN` better: a forearm held in front of the torso explains a view of
+        posture scores `margin` (`_POSTURE_MARGIN`) better: a forearm held in front of the torso explains a view of
         the torso almost as well as one hanging by it, and the depth has to say clearly that the arm is
         elsewhere. Returns (poses (L, 4, 4), its FitScore)."""
         s = self.settings
@@ -396,14 +402,14 @@ class Tracker:
             fits = [(poses, score)]
             for name in ARM_POSTURES:
                 start = pose_arm(self.body, poses, side, name)
-                frame, _, _ = self.prepare_frame(points, weights, measurements, start)
+                frame = self._hypothesis_frame(points, weights, measurements, start)
                 fit = run_icp(start, frame, self.tables, s, s.init.hypothesis_steps, self.clock).limb2fixed
                 fits.append((fit, fit_score(cluster, view, fit, self.tables.params, self._samples, s.init.score_tau_m,
                                              self._field)))  # fmt: skip
             conservative = [fits[0]] + [f for f, n in zip(fits[1:], ARM_POSTURES) if n == "down"]
             plain = min(conservative, key=lambda f: f[1].total_m)
             best = min(fits, key=lambda f: f[1].total_m)
-            poses, score = best if best[1].total_m < plain[1].total_m * (1.0 - _POSTURE_MARGIN) else plain
+            poses, score = best if best[1].total_m < plain[1].total_m * (1.0 - margin) else plain
         return poses, score
 
     def _forward(self, poses: np.ndarray) -> np.ndarray:
@@ -487,6 +493,15 @@ class Tracker:
         dt = (stamp_ns - t_last) * 1e-9
         # (stamps less than a millisecond apart are frame numbers, not times: no speed to judge)
         return bool(dt >= 1e-3 and np.linalg.norm(poses[self._root, :3, 3] - last[self._root, :3, 3]) > limit * dt)
+
+    def _hypothesis_frame(self, points: np.ndarray, weights: np.ndarray, measurements: Measurements,
+                          start: np.ndarray) -> FrameInputs:
+        """`prepare_frame` for an initialisation hypothesis: the closest points without the visible-side
+        rule (`closest_point.visible_side`), which assumes the model already near the data (a hypothesis
+        bowed 15 degrees off the person's bow has many of the person's points deep inside its torso, and
+        matching those to the side facing the sensor kept it from turning onto them: 90 against 70 mm)."""
+        frame, _, _ = self.prepare_frame(points, weights, measurements, start)
+        return replace(frame, viewpoint=None) if frame.viewpoint is not None else frame
 
     def _field_of_view(self, measurements: Measurements, points: np.ndarray) -> FieldOfView | None:
         """The depth sensor's field of view this frame (a restricted sensor such as a 180-degree laser

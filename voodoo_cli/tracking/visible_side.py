@@ -54,8 +54,11 @@ def front_side_points(
     B = 2.0 * (s[0] * r[0] * ia2[back] + s[1] * r[1] * ib2[back])
     C = s[0] * s[0] * ia2[back] + s[1] * s[1] * ib2[back] - 1.0
     disc = B * B - 4.0 * A * C
-    hit = (disc >= 0.0) & (A > _TINY)
     u = (-B - np.sqrt(np.maximum(disc, 0.0))) / (2.0 * np.maximum(A, _TINY))
+    # the entry must lie between the sensor and the point: with the sensor inside the infinite cylinder
+    # (a limb pointing at it: an arm held towards the camera, a torso bowed towards it) the smaller root is
+    # behind the sensor, and matching there would throw the limb away
+    hit = (disc >= 0.0) & (A > _TINY) & (C > 0.0) & (u > 0.0) & (u <= 1.0)
     entry = s + u * r
     idx = np.flatnonzero(back)[hit]
     c = c.copy()
