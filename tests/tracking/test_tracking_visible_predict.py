@@ -57,6 +57,16 @@ def test_replaced_points_lie_on_the_surface_facing_the_sensor():
     assert np.allclose(d2[replaced], np.linalg.norm(q[:, replaced] - c, axis=0))
 
 
+def test_a_limb_pointing_at_the_sensor_keeps_its_closest_points():
+    """The sensor inside the limb's infinite cylinder (an arm held towards the camera, a torso bowed towards
+    it): the ray's entry into the cylinder lies behind the sensor, so nothing is replaced."""
+    view = np.array([0.02, 0.0, 3.0])  # on the axis, beyond the top cap
+    q = np.array([[-0.08, 0.05], [0.0, -0.1], [0.3, 0.4]])  # inside, on the far side of the axis from +x
+    c, d, (c2, d2, replaced) = _match(q, view)
+    assert not replaced.any()
+    assert np.array_equal(c, c2) and np.array_equal(d, d2)
+
+
 def test_joint_prediction_keeps_a_swinging_leg_swinging_about_its_hip():
     body = load_body_model()
     names = body.limb_names
