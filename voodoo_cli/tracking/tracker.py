@@ -268,7 +268,7 @@ class Tracker:
 
         Then the colour camera's face blob may turn the fit around (`_face_front`), and each arm may be
         re-started from typical postures (`_arm_postures`; `init.arm_hypotheses`: by default only when
-        `after_gap`, a frame more than `init.max_gap_s` after the last one).
+        `after_gap`, a frame more than `init.max_gap_s` after the last one, and on the `whole` look).
         """
         s = self.settings
         first = self._good_poses is None
