@@ -84,12 +84,17 @@ def estimate_floor(points_xyz: np.ndarray, up: np.ndarray) -> tuple[float, bool]
 
 
 def find_person(
-    points_xyz: np.ndarray, up: np.ndarray, init: Init, near_xyz: np.ndarray | None = None
+    points_xyz: np.ndarray,
+    up: np.ndarray,
+    init: Init,
+    near_xyz: np.ndarray | None = None,
+    field: FieldOfView | None = None,
 ) -> Person | None:
     """The person's cluster among points (N, 3), or None if none is found.
 
     `near_xyz` (3,): where the person was last seen; among person-sized clusters the one nearest to it
-    wins (else the largest).
+    wins (else the largest). `field`: the sensor's field of view, when the caller has it (else it is
+    found from the points).
     """
     if len(points_xyz) < init.min_cluster_points:
         return None
@@ -126,7 +131,7 @@ def find_person(
     chosen = point_label == best
     # the view's sides: the extreme azimuths of all points (walls fill a room's view); a 360-degree sensor
     # has none
-    field = FieldOfView.of_points(points_xyz.T, B)
+    field = FieldOfView.of_points(points_xyz.T, B) if field is None else field
     at_edge = field is not None and field.at_side(pts[chosen].T, B, _EDGE_RAD)
     return Person(pts[chosen], floor, floor_seen, at_edge)
 

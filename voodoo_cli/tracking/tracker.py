@@ -273,7 +273,7 @@ class Tracker:
         s = self.settings
         first = self._good_poses is None
         last_root = None if first else self._good_poses[self._root]
-        person = find_person(points.T, self.up_fixed, s.init, None if first else last_root[:3, 3])
+        person = find_person(points.T, self.up_fixed, s.init, None if first else last_root[:3, 3], self._field)
         if person is None or (person.at_view_edge and (whole or not s.init.at_view_edge)):
             return None
         rescale = first or (whole and self._provisional_scale)
