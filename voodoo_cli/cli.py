@@ -86,6 +86,8 @@ def info_command(logs: tuple[str, ...], fmt: str, quick: bool, tof_topic: str | 
               help="Motion from a BVH motion-capture file instead.")
 @click.option("--bvh-scale", type=float, default=None, help="Metres per BVH unit [default: guessed from the size].")
 @click.option("--bvh-fps", type=float, default=None, help="BVH frame rate [default: from the file's Frame Time].")
+@click.option("--in-place", is_flag=True, default=False,
+              help="With --bvh: take the subject's travel away (a treadmill), so a walk stays at --distance.")
 @click.option("--duration", "duration_s", type=float, default=None,
               help="Seconds [default: 10, or the whole BVH file].")
 @click.option("--encoding", type=click.Choice(["ros2", "foxglove"]), default="ros2", show_default=True,
@@ -124,6 +126,7 @@ def simulate_command(output: Path, bvh_path: Path | None, tof_resolution: str, e
       voodoo simulate --motion bow -o bow.mcap
       voodoo simulate --motion walk --duration 6 --encoding foxglove -o walk.mcap
       voodoo simulate --bvh ../shared/data/bvh/cmu_131_03_hop.bvh --yaw 90 -o hop.mcap
+      voodoo simulate --bvh ../shared/data/bvh/cmu_131_01_walk.bvh --in-place --yaw 20 -o tread.mcap
       voodoo simulate --motion wave --event leave:4-5.5 --event jump:7:0.4 -o recovery.mcap
 
     The log holds ToF depth, a colour camera, a laser scan, /tf_static, and per depth frame the

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from sim_testlib import make_log, read_messages
 
-from voodoo_cli.errors import InputError
+from voodoo_cli.errors import ConfigError, InputError
 from voodoo_cli.sim.bvh import (
     bvh_motion,
     bvh_rest_height,
@@ -19,6 +19,7 @@ from voodoo_cli.sim.bvh import (
     map_hanim_joints,
     read_bvh,
 )
+from voodoo_cli.sim.options import SimOptions
 from voodoo_cli.sim.skeleton import HANIM_JOINTS, JOINT_INDEX
 
 DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "bvh"
@@ -83,6 +84,27 @@ def test_height_option_scales_the_subject():
     ratio = 1.9 / natural.height_m
     thigh = lambda m: np.linalg.norm(m.samples[0, JOINT_INDEX["l_knee"]] - m.samples[0, JOINT_INDEX["l_hip"]])  # noqa: E731
     assert thigh(motion) == pytest.approx(ratio * thigh(natural), rel=1e-6)
+
+
+@needs_data
+@pytest.mark.parametrize("name", sorted(REAL))
+def test_in_place_takes_the_travel_away_and_keeps_the_gait(name):
+    """`--in-place`: the root stays within a small area (the sway of the steps) however far the walk went,
+    the body's shape in every frame is unchanged (a horizontal shift per frame), heights too."""
+    walked = bvh_motion(DATA / name, height_m=1.75)
+    tread = bvh_motion(DATA / name, height_m=1.75, in_place=True)
+    root = JOINT_INDEX["humanoid_root"]
+    travel = np.ptp(walked.samples[:, root, :2], axis=0).max()
+    sway = np.ptp(tread.samples[:, root, :2], axis=0).max()
+    assert travel > 1.5 and sway < 0.5, (travel, sway)
+    shift = tread.samples - walked.samples  # (F, J, 3): the same for every joint of a frame
+    np.testing.assert_allclose(shift, np.broadcast_to(shift[:, :1], shift.shape), atol=1e-9)
+    np.testing.assert_allclose(shift[..., 2], 0.0, atol=1e-12)
+
+
+def test_in_place_needs_a_bvh_file():
+    with pytest.raises(ConfigError, match="--in-place"):
+        SimOptions(motion="walk", in_place=True).check()
 
 
 @needs_data

@@ -14,7 +14,9 @@ centimetres) and frame rate (the `Frame Time` line). Here:
 - `bvh_motion` converts Y-up to z-up (REP-103: x = Z_bvh forward, y = X_bvh left, z = Y_bvh up),
   scales to metres (unit guessed from the skeleton's size unless given) and to the requested
   height, puts the floor at z = 0, turns the subject to face +x at the first frame and centres
-  its path on the origin.
+  its path on the origin. `in_place` takes the subject's travel over the floor away (a treadmill:
+  the root's horizontal path smoothed over one second is subtracted from every joint), keeping the
+  gait, its sway and any turning, so that a walk stays where the simulator puts the person.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from scipy.ndimage import uniform_filter1d
 from scipy.spatial.transform import Rotation
 
 from voodoo_cli.errors import InputError
@@ -44,6 +47,7 @@ __all__ = [
 # Candidate unit scales (metres per file unit) and their names, tried by `guess_unit_scale`.
 UNIT_SCALES: dict[str, float] = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254, "cmu": 0.056444}
 _TYPICAL_HEIGHT_M = 1.7
+_IN_PLACE_WINDOW_S = 1.0  # the travel `in_place` removes: the root's path averaged over this window
 
 
 @dataclass(frozen=True)
@@ -295,8 +299,11 @@ def guess_unit_scale(rest_height_units: float) -> tuple[str, float]:
 
 
 def bvh_motion(path: str | Path, height_m: float | None = None, scale: float | None = None,
-               fps: float | None = None) -> SampledMotion:
-    """An H-Anim motion from a BVH file (see the module docstring); `height_m` None keeps the subject's size."""
+               fps: float | None = None, in_place: bool = False) -> SampledMotion:
+    """An H-Anim motion from a BVH file (see the module docstring); `height_m` None keeps the subject's size.
+
+    `in_place`: subtract the root's horizontal travel (smoothed over `_IN_PLACE_WINDOW_S`).
+    """
     data = read_bvh(path)
     mapping = map_hanim_joints(data.names, path=data.path)
     rest_height = bvh_rest_height(data)
@@ -329,9 +336,16 @@ def bvh_motion(path: str | Path, height_m: float | None = None, scale: float | N
     heading = float(np.arctan2(forward[1], forward[0]))
     R = Rotation.from_euler("z", -heading).as_matrix()
     P = P @ R.T
+    rate = 1.0 / data.frame_time_s if fps is None else fps
     root_xy = P[:, HANIM_JOINTS.index("humanoid_root"), :2]
+    if in_place:
+        # One second spans about one gait cycle, so the smoothed path is the travel and what is left
+        # of the root's motion is the step-by-step sway a treadmill walker still has.
+        window = max(1, round(_IN_PLACE_WINDOW_S * rate))
+        travel = uniform_filter1d(root_xy, size=window, axis=0, mode="nearest")
+        P[:, :, :2] -= travel[:, None, :]
+        root_xy = P[:, HANIM_JOINTS.index("humanoid_root"), :2]
     centre = 0.5 * (root_xy.min(axis=0) + root_xy.max(axis=0))
     P[:, :, :2] -= centre
-    rate = 1.0 / data.frame_time_s if fps is None else fps
     height = natural_height if height_m is None else height_m
     return SampledMotion(samples=P, fps=rate, name=f"bvh:{data.path.name}", height_m=float(height))

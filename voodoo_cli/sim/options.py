@@ -100,13 +100,15 @@ class SimOptions:
     for the built-ins and the BVH subject's own size. `yaw_deg` is the person's heading relative to
     facing the robot (None: 0, or 90 for `walk`, which walks across the robot's view).
     `bvh_scale` None: guessed from the skeleton's size (m, cm, mm, inch, CMU units); `bvh_fps`
-    None: from the file's Frame Time.
+    None: from the file's Frame Time. `in_place` (BVH only): take the subject's travel away, a
+    treadmill walk that stays at `distance_m`.
     """
 
     motion: str = "wave"
     bvh_path: Path | None = None
     bvh_scale: float | None = None
     bvh_fps: float | None = None
+    in_place: bool = False
     duration_s: float | None = None
     encoding: str = "ros2"
     depth_format: str = "image"
@@ -149,6 +151,8 @@ class SimOptions:
             (0.0 <= self.noise_scale <= 10.0, f"--noise {self.noise_scale}", "0..10"),
             (self.bvh_scale is None or self.bvh_scale > 0.0, f"--bvh-scale {self.bvh_scale}", "> 0"),
             (self.bvh_fps is None or self.bvh_fps > 0.0, f"--bvh-fps {self.bvh_fps}", "> 0"),
+            (not self.in_place or self.bvh_path is not None, "--in-place", "--bvh (the built-in motions "
+             "already stay in view)"),
         ]
         for ok, given, expected in checks:
             if not ok:

@@ -81,7 +81,8 @@ def build_motion(options: SimOptions) -> tuple[Motion, float]:
     if options.bvh_path is not None:
         from voodoo_cli.sim.bvh import bvh_motion
 
-        motion: Motion = bvh_motion(options.bvh_path, options.height_m, options.bvh_scale, options.bvh_fps)
+        motion: Motion = bvh_motion(options.bvh_path, options.height_m, options.bvh_scale, options.bvh_fps,
+                                    in_place=options.in_place)
         natural = motion.natural_duration_s or DEFAULT_DURATION_S
         duration = natural if options.duration_s is None else min(options.duration_s, natural)
         return motion, duration
