@@ -102,7 +102,7 @@ def _limb(name, parent, radii, length, limb2body):
     }
 
 
-def _joint(name, parent, child, half_axes, anchor2body, rest, weight=1.0, flexion=None):
+def _joint(name, parent, child, half_axes, anchor2body, rest, weight=1.0, flexion=None, swing=None):
     out = {
         "name": name,
         "parent_limb": parent,
@@ -114,6 +114,8 @@ def _joint(name, parent, child, half_axes, anchor2body, rest, weight=1.0, flexio
     }
     if flexion is not None:
         out["flexion_range_rad"] = [float(v) for v in flexion]
+    if swing is not None:
+        out["swing_range_rad"] = {"forward": [float(v) for v in swing[0]], "outward": [float(v) for v in swing[1]]}
     return out
 
 
@@ -121,6 +123,10 @@ def _joint(name, parent, child, half_axes, anchor2body, rest, weight=1.0, flexio
 # a few degrees of hyperextension allowed. (An elbow range, forearm forwards only, made bowing worse on the
 # simulator's logs: 63 -> 109 mm, so elbows stay free.)
 KNEE_RANGE = (-0.05, 2.6)
+# hip swing: the thigh 45 degrees back to 130 forward, 30 degrees across to 60 out (the three BVH files of
+# ../shared/data/bvh reach -37..75 forward and -16..56 out; without a limit a thigh swung out level with
+# the hip onto a box beside a lunging person: CMU 131_01 in place, the matrix's cmu_walk-N 264 -> 206 mm)
+HIP_SWING = ((-0.79, 2.27), (-0.52, 1.05))
 
 
 def _pt(limb, xyz):
@@ -176,7 +182,8 @@ def default_human(s: dict[str, float], forearms_forward: bool = False) -> dict:
             ),
             # paper 4.2: the hip is almost free forward/backward, highly restricted sideways: an ellipse
             # long along the lateral (flexion) axis with a small second axis
-            _joint(f"{side}_hip", "torso", f"{side}_upper_leg", [0.08, 0.02], make_transform(ROT_LATERAL, hp), rest),
+            _joint(f"{side}_hip", "torso", f"{side}_upper_leg", [0.08, 0.02], make_transform(ROT_LATERAL, hp), rest,
+                   swing=HIP_SWING),
             _joint(
                 f"{side}_knee",
                 f"{side}_upper_leg",

@@ -21,8 +21,9 @@ from voodoo_cli.tracking import Tracker, load_settings
 from voodoo_cli.tracking.boxes import candidate_pairs
 from voodoo_cli.tracking.fit_quality import ViewGrid, fit_score, surface_samples
 from voodoo_cli.tracking.heading import mirror_limbs, turn_around
-from voodoo_cli.tracking.icp import body_tables, limit_hinges
+from voodoo_cli.tracking.icp import body_tables
 from voodoo_cli.tracking.init import horizontal_basis
+from voodoo_cli.tracking.joint_limits import limit_hinges
 
 TOF_ONLY = frozenset({"tof"})
 

@@ -174,6 +174,8 @@ class BodyModel:
                     "parent_anchor": pose_to_json(j.anchor2parent),
                     "child_anchor": pose_to_json(j.anchor2child),
                     **({} if j.flexion_range_rad is None else {"flexion_range_rad": _r(j.flexion_range_rad)}),
+                    **({} if j.swing_range_rad is None else {"swing_range_rad": {
+                        "forward": _r(j.swing_range_rad[0]), "outward": _r(j.swing_range_rad[1])}}),
                 }
                 for j in self.joints
             ],

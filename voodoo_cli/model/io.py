@@ -95,6 +95,9 @@ def body_from_json(doc: dict[str, Any], where: str = "<body model>") -> BodyMode
                 anchor2child=pose_from_json(d["child_anchor"]),
                 flexion_range_rad=None if d.get("flexion_range_rad") is None else
                 (float(d["flexion_range_rad"][0]), float(d["flexion_range_rad"][1])),
+                swing_range_rad=None if d.get("swing_range_rad") is None else
+                tuple((float(d["swing_range_rad"][k][0]), float(d["swing_range_rad"][k][1]))
+                      for k in ("forward", "outward")),
             )
         )
 

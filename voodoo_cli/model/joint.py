@@ -45,6 +45,11 @@ class Joint:
     artificial correspondences is a tracker setting, paper 4.3). `flexion_range_rad` (lo, hi), hinges only:
     the child's rotation about the anchor's x axis (the hinge line), relative to the rest pose, stays in
     this range (a knee bends backwards only, an elbow forwards); None leaves it free.
+    `swing_range_rad` ((forward lo, hi), (outward lo, hi)), for a child hanging down from its parent at
+    rest (a thigh from the torso): the direction of the child's axis (its frame's z) in the parent's
+    limb frame (x forward, y left, z up), as the angle forward of straight down in the parent's
+    sagittal plane and the angle out of that plane away from the body's middle (the side of the parent
+    anchor); the tracker keeps both in range (no leg swings out level with the hip). None: free.
     """
 
     name: str
@@ -55,6 +60,7 @@ class Joint:
     anchor2parent: np.ndarray
     anchor2child: np.ndarray
     flexion_range_rad: tuple[float, float] | None = None  # hinge: allowed turn about the anchor's x (the line)
+    swing_range_rad: tuple[tuple[float, float], tuple[float, float]] | None = None  # (forward, outward) (lo, hi)
 
     @property
     def kind(self) -> str:

@@ -20,6 +20,7 @@ from voodoo_cli.tracking.bands import BandTable, band_rows, band_table
 from voodoo_cli.tracking.boxes import PointGroups, resolve_overlap
 from voodoo_cli.tracking.closest_point import closest_point_on_limbs
 from voodoo_cli.tracking.features import FeatureTable, associate_rays, feature_table, ray_targets
+from voodoo_cli.tracking.joint_limits import HingeLimits, SwingLimits, limit_hinges, limit_swings
 from voodoo_cli.tracking.rigid_fit import fit_rigid, moments, residual_sq
 from voodoo_cli.tracking.settings import TrackerSettings
 from voodoo_cli.tracking.types import STEP_STAGES, StepTiming
@@ -43,64 +44,11 @@ class BodyTables:
     reach: np.ndarray  # (L,) farthest surface point from the limb origin (rotation -> displacement)
     feet: np.ndarray = field(default_factory=lambda: np.zeros(0, np.intp))  # lower legs: their far end is a sole
     hinge_limits: HingeLimits | None = None  # hinges with a flexion range
+    swing_limits: SwingLimits | None = None  # joints with a swing range (the hips)
 
     @property
     def n_limbs(self) -> int:
         return len(self.names)
-
-
-@dataclass(frozen=True)
-class HingeLimits:
-    """Hinge joints with a flexion range: parent (H,), child (H,) limb indices, the anchor in the parent's and
-    the child's frames (H, 4, 4) turned so that the hinge line is the anchor's x, and the range lo, hi (H,)."""
-
-    parent: np.ndarray
-    child: np.ndarray
-    anchor2parent: np.ndarray
-    anchor2child: np.ndarray
-    lo: np.ndarray
-    hi: np.ndarray
-
-    @staticmethod
-    def of(body: BodyModel) -> HingeLimits | None:
-        idx = body.limb_index()
-        js = [j for j in body.joints if j.flexion_range_rad is not None and j.kind == "hinge"]
-        if not js:
-            return None
-        y_to_x = np.eye(4)
-        y_to_x[:3, :3] = [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]  # the line along y: turn y to x
-        turn = [np.eye(4) if j.half_axes_m[0] > 0 else y_to_x for j in js]
-        return HingeLimits(
-            parent=np.array([idx[j.parent_limb] for j in js], dtype=np.intp),
-            child=np.array([idx[j.child_limb] for j in js], dtype=np.intp),
-            anchor2parent=np.stack([j.anchor2parent @ q for j, q in zip(js, turn)]),
-            anchor2child=np.stack([j.anchor2child @ q for j, q in zip(js, turn)]),
-            lo=np.array([j.flexion_range_rad[0] for j in js]),
-            hi=np.array([j.flexion_range_rad[1] for j in js]),
-        )
-
-
-def limit_hinges(T: np.ndarray, limits: HingeLimits | None) -> None:
-    """Keep every limited hinge's flexion in range (in place on poses T (L, 4, 4)): a child turned past a
-    limit about the hinge line is turned back onto it about the line through the parent's anchor. Other
-    rotation components are left to the bands."""
-    if limits is None:
-        return
-    Fp = T[limits.parent] @ limits.anchor2parent
-    Fc = T[limits.child] @ limits.anchor2child
-    Rrel = np.swapaxes(Fp[:, :3, :3], 1, 2) @ Fc[:, :3, :3]
-    theta = np.arctan2(Rrel[:, 2, 1] - Rrel[:, 1, 2], Rrel[:, 1, 1] + Rrel[:, 2, 2])  # turn about the line (x)
-    delta = np.clip(theta, limits.lo, limits.hi) - theta
-    out = np.flatnonzero(np.abs(delta) > 1e-9)
-    if out.size == 0:
-        return
-    c, s = np.cos(delta[out]), np.sin(delta[out])
-    Rx = np.zeros((out.size, 4, 4))
-    Rx[:, 0, 0] = 1.0
-    Rx[:, 1, 1], Rx[:, 1, 2], Rx[:, 2, 1], Rx[:, 2, 2] = c, -s, s, c
-    Rx[:, 3, 3] = 1.0
-    F = Fp[out]
-    T[limits.child[out]] = F @ Rx @ np.linalg.inv(F) @ T[limits.child[out]]
 
 
 def body_tables(body: BodyModel, settings: TrackerSettings) -> BodyTables:
@@ -124,6 +72,7 @@ def body_tables(body: BodyModel, settings: TrackerSettings) -> BodyTables:
         reach=np.hypot(params[:, 4], np.max(params[:, :4], axis=1)),
         feet=np.array([i for i, n in enumerate(body.limb_names) if n.endswith("lower_leg")], dtype=np.intp),
         hinge_limits=HingeLimits.of(body),
+        swing_limits=SwingLimits.of(body),
     )
 
 
@@ -349,6 +298,7 @@ def run_icp(
             _limit_turn(dR, dt, m_all[root], root, max_turn)
         T = T @ _as_transforms(dR, dt)
         limit_hinges(T, tables.hinge_limits)
+        limit_swings(T, tables.swing_limits)
         W = m_meas[:, 0].sum()
         before = (
             np.sqrt(residual_sq(m_meas, np.broadcast_to(np.eye(3), (L, 3, 3)), np.zeros((L, 3))).sum() / W)
