@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from tracking_synth import CAMERA_XYZ, facing_camera, measurements, pose_body, render
+from tracking_synth import CAMERA_XYZ, facing_camera, joint_errors, measurements, pose_body, render
 
 from voodoo_cli.model import load_body_model
 from voodoo_cli.tracking import Tracker, load_settings
@@ -64,18 +64,18 @@ def test_face_seen_needs_a_skin_ray_near_the_face_at_an_agreeing_range():
     assert face_seen(face, o, d, ("l_hand",), None, 0.12, 0.4) is None  # a labelled hand is no face
 
 
-def test_a_face_blob_turns_a_model_fitted_back_to_front(human):
-    """The fit of the person facing the camera, turned around (same surface, front to the back), is turned
-    back when a skin blob lies where the head is, and left as it is without one."""
+def test_a_face_blob_says_a_model_fitted_back_to_front_faces_away(human):
+    """The fit of the person facing the camera, turned around (same surface, front to the back), faces away
+    from a skin blob where the head is; not without one, nor from a blob at another range, nor the right fit."""
     tracker = Tracker(human, load_settings())
     truth = pose_body(human, facing_camera(2.5, yaw_rad=0.5))
     backwards = turn_around(_stack(human, truth), mirror_limbs(human.limb_names))
     seen = measurements(render(human, truth), **_face_ray(human, truth))
-    turned = tracker._face_front(backwards, seen)
-    np.testing.assert_allclose(turned, _stack(human, truth), atol=1e-9)
-    assert tracker._face_front(backwards, measurements(render(human, truth))) is backwards
+    assert tracker._faces_away(backwards, seen)
+    assert not tracker._faces_away(_stack(human, truth), seen)
+    assert not tracker._faces_away(backwards, measurements(render(human, truth)))
     far = measurements(render(human, truth), **_face_ray(human, truth, range_m=5.0))
-    assert tracker._face_front(backwards, far) is backwards
+    assert not tracker._faces_away(backwards, far)
 
 
 @pytest.mark.parametrize("yaw_deg", [0.0, 35.0])
@@ -159,3 +159,59 @@ def test_a_frame_long_after_the_last_is_initialised_afresh(human):
         assert r.status == status
         if status == "reinitialised":
             assert float(np.linalg.norm(r.joints_xyz["l_radiocarpal"] - true_j["l_radiocarpal"])) < 0.08
+
+
+def _shifted(poses: dict[str, np.ndarray], offset_m) -> dict[str, np.ndarray]:
+    out = {}
+    for name, T in poses.items():
+        T = T.copy()
+        T[:3, 3] += offset_m
+        out[name] = T
+    return out
+
+
+def _track_errors(human, truth, start, recheck_s, frames=15):
+    m = measurements(_scene(human, truth))
+    tracker = Tracker(human, load_settings(overrides={"init.recheck_s": recheck_s}))
+    tracker.track(0, m, init=start)
+    errors, poses = [], []
+    for i in range(1, frames + 1):
+        result = tracker.track(i * 66_666_667, m)  # 15 Hz
+        errors.append(np.mean(list(joint_errors(human, result.limb2fixed, truth).values())))
+        poses.append(np.stack([result.limb2fixed[n] for n in human.limb_names]))
+    return np.array(errors), poses
+
+
+def test_a_recheck_replaces_a_track_that_sank_by_a_fresh_start(human):
+    """A model started 35 cm too low on a person standing still wanders for a second from the depth alone;
+    with `init.recheck_s` 0.5 the check after half a second replaces it by a fresh start and it stays on
+    the person from there on."""
+    truth = pose_body(human, facing_camera(2.6, yaw_rad=0.3))
+    start = _shifted(truth, [0.0, 0.0, -0.35])
+    without, _ = _track_errors(human, truth, start, 0.0)
+    with_check, _ = _track_errors(human, truth, start, 0.5)
+    assert without[7:12].max() > 0.1  # frames 8-12: still off without the check
+    assert with_check[7:].max() < 0.02  # the check came at frame 8 (0.53 s)
+
+
+def test_a_recheck_keeps_a_track_that_fits_on_the_person(human):
+    truth = pose_body(human, facing_camera(2.6, yaw_rad=0.3), {"r_shoulder": [-1.3, 0.0, 0.0]})
+    with_check, _ = _track_errors(human, truth, truth, 0.2, frames=12)
+    assert with_check.max() < 0.02
+
+
+def test_a_fresh_start_that_wins_a_recheck_gets_the_tracked_arms(human):
+    """`_with_arms_of`: the arms of the track, carried by the new trunk (the same pose relative to the
+    torso); every other limb as the fresh start has it."""
+    tracker = Tracker(human, load_settings())
+    tracked = pose_body(human, facing_camera(2.6, yaw_rad=0.3), {"r_shoulder": [-1.3, 0.0, 0.0],
+                                                                 "l_elbow": [0.0, 1.2, 0.0]})
+    fresh = pose_body(human, facing_camera(2.4, lateral_m=0.2, yaw_rad=-0.2))
+    names = human.limb_names
+    out = tracker._with_arms_of(np.stack([fresh[n] for n in names]), np.stack([tracked[n] for n in names]))
+    for i, n in enumerate(names):
+        if n.endswith(("upper_arm", "lower_arm")):
+            np.testing.assert_allclose(np.linalg.inv(out[0]) @ out[i], np.linalg.inv(tracked["torso"]) @ tracked[n],
+                                       atol=1e-12)  # fmt: skip
+        else:
+            np.testing.assert_array_equal(out[i], fresh[n])

@@ -134,6 +134,7 @@ class Init:
     max_gap_s: float = 0.0  # frames further apart start afresh (0: never)
     face_gate_m: float = 0.0  # a skin blob this near the face point: the front faces the camera (0: off)
     arm_hypotheses: str = "never"  # "never" | "after_gap" | "always": try arm postures per side after the heading
+    recheck_s: float = 0.0  # this often, the track competes with a fresh start's hypotheses (0: never)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "bow_hypotheses_deg", tuple(float(v) for v in self.bow_hypotheses_deg))

@@ -40,6 +40,8 @@ __all__ = ["Tracker"]
 
 _HISTORY = 3
 _HEADING_TIE = 0.03  # initialisation fits whose scores are within 3 % of the best are a tie (front / back)
+# a periodic check (`init.recheck_s`) replaces the track only by a fresh start scoring this much better
+_RECHECK_MARGIN = 0.05
 _FACE_AWAY_COSINE = -0.34  # the model's front more than 110 degrees away from the camera that sees the face
 _BOW_MARGIN = 0.1  # a bowed initialisation hypothesis must score this much (relative) better than upright ones
 _POSTURE_MARGIN = 0.05  # an arm posture hypothesis must score this much (relative) better than the arm down
@@ -88,6 +90,7 @@ class Tracker:
         self._provisional_scale = False  # ... and the body's size came from that partial view
 
         self._recent_support: list[float] = []  # support of the last good tracked frames (`_support_collapsed`)
+        self._checked_ns: int | None = None  # when the track was last checked against a fresh start (`recheck_s`)
 
     def _set_body(self, body: BodyModel) -> None:
         self.body = body
@@ -120,6 +123,7 @@ class Tracker:
             start = np.stack([np.asarray(init[n], dtype=float) for n in self.body.limb_names])
             initialising = True
             self._history.clear()
+            self._checked_ns = int(stamp_ns)
         elif self._poses is None or self._lost or self._stale(int(stamp_ns)):
             after_gap = not self._lost and self._poses is not None  # a frame long after the last: a fresh start
             reinit = self._lost or after_gap
@@ -128,6 +132,7 @@ class Tracker:
             if start is None:
                 return self._lost_result(stamp_ns, t_start)
             initialising = True
+            self._checked_ns = int(stamp_ns)
         else:
             # without 3D data nothing would correct a wrong prediction: a rays-only frame starts where the last ended
             start = None if rays_only else predict(self._history, stamp_ns, s.prediction.mode, s.prediction.gain,
@@ -140,6 +145,11 @@ class Tracker:
                 if whole is not None:
                     start, initialising = whole, True
                     self._history.clear()  # or the prediction would extrapolate the correction as a motion
+            elif not rays_only and self._recheck_due(int(stamp_ns)):
+                again = self._initialise_depth(points, weights, measurements, extra=start, recheck=True)
+                if again is not None:
+                    start, initialising = again, True
+                    self._history.clear()
 
         if init is not None and points.shape[1]:
             # the floor: the lowest points along up (kept until the next initialisation)
@@ -240,18 +250,18 @@ class Tracker:
     # --- initialisation -----------------------------------------------------------------------
     def _initialise_depth(self, points: np.ndarray, weights: np.ndarray, measurements: Measurements,
                           extra: np.ndarray | None = None, whole: bool = False,
-                          after_gap: bool = False) -> np.ndarray | None:
+                          after_gap: bool = False, recheck: bool = False) -> np.ndarray | None:
         """`_initialise` on the depth camera's points only (a laser's single line of points does not find
         a person, features.py)."""
         init_m = depth_only(measurements)
         if init_m is measurements:
-            return self._initialise(points, weights, measurements, extra, whole, after_gap)
+            return self._initialise(points, weights, measurements, extra, whole, after_gap, recheck)
         return self._initialise(np.ascontiguousarray(init_m.points_xyz.T), init_m.point_weights, init_m, extra, whole,
-                                after_gap)  # fmt: skip
+                                after_gap, recheck)  # fmt: skip
 
     def _initialise(self, points: np.ndarray, weights: np.ndarray, measurements: Measurements,
                     extra: np.ndarray | None = None, whole: bool = False,
-                    after_gap: bool = False) -> np.ndarray | None:
+                    after_gap: bool = False, recheck: bool = False) -> np.ndarray | None:
         """Start poses (L, 4, 4) for a first or re-initialised frame, or None when no person is found.
 
         The person's cluster gets the rest model at every heading hypothesis, each fitted by a few ICP
@@ -264,9 +274,11 @@ class Tracker:
         track is then provisional, and the first frame that sees the whole person initialises again
         (`whole`), the tracked pose `extra` (L, 4, 4) among the hypotheses, the body rescaled if its size
         came from the partial view. A best fit scoring worse than `init.max_score_m` is no start: the
-        frame is lost and the next one tries again.
+        frame is lost and the next one tries again. A `recheck` (`init.recheck_s`) returns None, changing
+        nothing, unless a fresh start beats the tracked pose `extra` by `_RECHECK_MARGIN`; the winner gets
+        the tracked arms (`_with_arms_of`).
 
-        Then the colour camera's face blob may turn the fit around (`_face_front`), and each arm may be
+        Then the colour camera's face blob may turn the fit around (`_faces_away`), and each arm may be
         re-started from typical postures (`_arm_postures`; `init.arm_hypotheses`: by default only when
         `after_gap`, a frame more than `init.max_gap_s` after the last one, and on the `whole` look).
         """
@@ -274,9 +286,10 @@ class Tracker:
         first = self._good_poses is None
         last_root = None if first else self._good_poses[self._root]
         person = find_person(points.T, self.up_fixed, s.init, None if first else last_root[:3, 3], self._field)
-        if person is None or (person.at_view_edge and (whole or not s.init.at_view_edge)):
+        if person is None or (person.at_view_edge and (whole or recheck or not s.init.at_view_edge)):
             return None
         rescale = first or (whole and self._provisional_scale)
+        kept_floor = (self._floor, self._floor_contact)  # (a recheck that keeps the track keeps its floor)
         self._floor = person.floor
         self._floor_contact = person.floor if person.floor_seen else None
         body = self._base_body if rescale else self.body
@@ -307,6 +320,7 @@ class Tracker:
                 starts.append(moved)
         if first:
             n_rest = len(starts)  # the rest-pose hypotheses; those after them carry a tracked posture
+        i_extra = len(starts)
         if extra is not None:
             starts.append(extra)
         B = horizontal_basis(self.up_fixed)
@@ -346,12 +360,20 @@ class Tracker:
         near_best = np.array([i for i in near_best if i < n_rest or i == best_i], dtype=np.intp)
         agree = [np.cos(self._yaw_of(fitted[i][self._root], placement.body2fixed) - ref) for i in near_best]
         best = int(near_best[int(np.argmax(agree))])
+        if recheck and (best == i_extra or total[best] > total[i_extra] * (1.0 - _RECHECK_MARGIN)):
+            self._floor, self._floor_contact = kept_floor
+            return None  # the track explains the data as well as any fresh start: keep it
+        if recheck:
+            # the fresh start's arms hang down: keep the tracked arms on its trunk (the hand and face rays
+            # placed them, where the depth of a thin arm alone hardly shows them; a waving arm dropped by
+            # a recheck was not found again)
+            fitted[best] = self._with_arms_of(fitted[best], extra)  # (scored with its own arms: near enough)
         # the face decides front / back only where nothing else does: a re-initialisation after a loss has
         # the last heading (and walking its direction), and the skin of a neck or an ear seen past a head
         # turned away lies where a face would (the walking jump of tests/accuracy/test_recovery.py)
         poses, score = fitted[best], scores[best]
-        if first or after_gap:
-            poses = self._face_front(poses, measurements)
+        if (first or after_gap) and self._faces_away(poses, measurements):
+            poses = turn_around(poses, self._mirror)
         arms = s.init.arm_hypotheses
         # (and when a provisional track first sees the whole person: its arms were fitted to part of them)
         if (arms == "always" and not self._lost) or (arms != "never" and (after_gap or whole)):
@@ -366,13 +388,13 @@ class Tracker:
         self._provisional_scale = person.at_view_edge and rescale
         return poses
 
-    def _face_front(self, poses: np.ndarray, measurements: Measurements) -> np.ndarray:
-        """`poses` turned around (`turn_around`) when the colour camera sees a face where the head is but
-        the model's front faces away from that camera (depth alone hardly tells front from back)."""
+    def _faces_away(self, poses: np.ndarray, measurements: Measurements) -> bool:
+        """The colour camera sees a face where the head of `poses` (L, 4, 4) is, but the model's front faces
+        away from that camera (depth alone hardly tells front from back)."""
         gate = self.settings.init.face_gate_m
         face = self.body.features.get("face")
         if gate <= 0 or face is None or not measurements.ray_features:
-            return poses
+            return False
         T = poses[self._limb_of[face.limb]]
         face_xyz = T[:3, :3] @ face.position_m + T[:3, 3]
         origin = face_seen(face_xyz, np.asarray(measurements.ray_origins_xyz, dtype=float).reshape(-1, 3),
@@ -380,14 +402,13 @@ class Tracker:
                            tuple(measurements.ray_features), measurements.ray_ranges_m, gate,
                            float(measurements.range_tolerance_m))  # fmt: skip
         if origin is None:
-            return poses
+            return False
         up = self.up_fixed
         to_camera = origin - face_xyz
         to_camera -= (to_camera @ up) * up
         fwd = self._forward(poses)
         # a face seen in profile is skin-coloured too: only a model clearly facing away is turned around
-        away = fwd @ to_camera < _FACE_AWAY_COSINE * max(np.linalg.norm(to_camera), 1e-9)
-        return turn_around(poses, self._mirror) if away else poses
+        return bool(fwd @ to_camera < _FACE_AWAY_COSINE * max(np.linalg.norm(to_camera), 1e-9))
 
     def _arm_postures(self, poses, score, points, weights, measurements, cluster, view, margin=_POSTURE_MARGIN):
         """Each side's arm started from every posture of `ARM_POSTURES` (the other side as fitted so far),
@@ -483,6 +504,25 @@ class Tracker:
         # the previous frames too, or the prediction would extrapolate the half turn
         self._history = [(t, turn_around(p, self._mirror)) for t, p in self._history]
         return turn_around(poses, self._mirror)
+
+    def _with_arms_of(self, poses: np.ndarray, donor: np.ndarray) -> np.ndarray:
+        """`poses` (L, 4, 4) with the arm limbs of `donor` (L, 4, 4), carried by the torso (the same pose
+        relative to the root limb)."""
+        out = poses.copy()
+        carry = poses[self._root] @ np.linalg.inv(donor[self._root])
+        arms = [i for i, n in enumerate(self.body.limb_names) if n.endswith(("upper_arm", "lower_arm"))]
+        out[arms] = carry @ donor[arms]
+        return out
+
+    def _recheck_due(self, stamp_ns: int) -> bool:
+        """`init.recheck_s` has passed since the last (re)initialisation or check (and marks the check)."""
+        every = self.settings.init.recheck_s
+        if every <= 0:
+            return False
+        if self._checked_ns is not None and stamp_ns - self._checked_ns < every * 1e9:
+            return False
+        self._checked_ns = stamp_ns
+        return True
 
     def _implausible_jump(self, stamp_ns: int, poses: np.ndarray) -> bool:
         """The root moved faster than `loss.max_speed_mps` since the last frame."""
