@@ -62,15 +62,28 @@ VARIANTS = {  # motion -> (A, B), each (height_m, girth, distance_m, yaw offset 
     "cmu_hop": ((1.925, 0.8, 2.0, -30.0), (1.575, 1.2, 4.0, 30.0)),
     "meredith_walk": ((1.925, 1.2, 4.0, -30.0), (1.575, 0.8, 2.0, 30.0)),
 }
-# motion -> (simulate arguments, base yaw deg, full duration s (None: the whole BVH file))
+VARIANTS.update({f"{m}_across": VARIANTS[m] for m in ("cmu_walk", "cmu_hop", "meredith_walk")})
+# motion -> (simulate arguments, base yaw deg, full duration s (None: the whole BVH file)). The motion capture
+# walks, hops and turns on a treadmill (`--in-place`: the travel taken away), so that the person stays at the
+# subject's distance and faces the robot within the subject's +-30 degrees, as the issue's matrix asks.
+_CMU_WALK, _CMU_HOP = str(BVH_DIR / "cmu_131_01_walk.bvh"), str(BVH_DIR / "cmu_131_03_hop.bvh")
+_MEREDITH = str(BVH_DIR / "pymo_walk_meredith.bvh")
 MOTIONS = {
     "bow": (("--motion", "bow"), 0.0, 10.0),
     "wave": (("--motion", "wave"), 0.0, 10.0),
     "walk": (("--motion", "walk"), 90.0, 8.0),
-    "cmu_walk": (("--bvh", str(BVH_DIR / "cmu_131_01_walk.bvh")), 90.0, None),
-    "cmu_hop": (("--bvh", str(BVH_DIR / "cmu_131_03_hop.bvh")), 90.0, None),
-    "meredith_walk": (("--bvh", str(BVH_DIR / "pymo_walk_meredith.bvh")), 90.0, None),
+    "cmu_walk": (("--bvh", _CMU_WALK, "--in-place"), 0.0, None),
+    "cmu_hop": (("--bvh", _CMU_HOP, "--in-place"), 0.0, None),
+    "meredith_walk": (("--bvh", _MEREDITH, "--in-place"), 0.0, None),
 }
+# The same motion capture travelling across the view as recorded (yaw 90 +-30: beyond the issue's +-30
+# degrees; the person walks in and out of a view 2.2 m wide at 2.8 m): a table of their own.
+ACROSS = {
+    "cmu_walk_across": (("--bvh", _CMU_WALK), 90.0, None),
+    "cmu_hop_across": (("--bvh", _CMU_HOP), 90.0, None),
+    "meredith_walk_across": (("--bvh", _MEREDITH), 90.0, None),
+}
+ALL_MOTIONS = {**MOTIONS, **ACROSS}
 QUICK_DURATION_S = 4.0
 
 
@@ -89,10 +102,15 @@ class LogSpec:
 
     @property
     def needs_bvh(self) -> bool:
-        return MOTIONS[self.motion][0][0] == "--bvh"
+        return ALL_MOTIONS[self.motion][0][0] == "--bvh"
+
+    @property
+    def across(self) -> bool:
+        """The person travels across the view, in and out of it (`ACROSS`)."""
+        return self.motion in ACROSS
 
     def simulate_args(self, path: Path) -> list[str]:
-        args = [*MOTIONS[self.motion][0]]
+        args = [*ALL_MOTIONS[self.motion][0]]
         if self.duration_s is not None:
             args += ["--duration", f"{self.duration_s:g}"]
         args += ["--height", f"{self.height_m:g}", "--girth", f"{self.girth:g}",
@@ -126,6 +144,7 @@ class RunSpec:
 class Plan:
     logs: dict[str, LogSpec] = field(default_factory=dict)
     accuracy: list[RunSpec] = field(default_factory=list)
+    across: list[RunSpec] = field(default_factory=list)  # the walks across the view: in view only
     fusion: list[tuple[str, RunSpec]] = field(default_factory=list)  # (row label, run)
     laser: list[tuple[RunSpec, RunSpec]] = field(default_factory=list)  # (without, with)
     calibration: list[tuple[RunSpec, RunSpec]] = field(default_factory=list)  # (without, with)
@@ -139,7 +158,7 @@ class Plan:
     def runs(self, tables: tuple[str, ...]) -> list[RunSpec]:
         chosen: list[RunSpec] = []
         if "accuracy" in tables:
-            chosen += self.accuracy + [whole for whole, _ in self.whole]
+            chosen += self.accuracy + self.across + [whole for whole, _ in self.whole]
         if "fusion" in tables:
             chosen += [r for _, r in self.fusion]
         if "laser" in tables:
@@ -159,7 +178,7 @@ def _subject_log(motion: str, variant: str, subject: tuple[float, float, float, 
                  duration_s: float | None) -> LogSpec:
     height, girth, distance, yaw_offset = subject
     return LogSpec(name=f"{motion}-{variant}", motion=motion, height_m=height, girth=girth, distance_m=distance,
-                   yaw_deg=MOTIONS[motion][1] + yaw_offset, seed=seed, duration_s=duration_s)
+                   yaw_deg=ALL_MOTIONS[motion][1] + yaw_offset, seed=seed, duration_s=duration_s)
 
 
 def build_plan(*, quick: bool, sensors: str | None, calibrate: bool, with_bvh: bool) -> Plan:
@@ -169,22 +188,27 @@ def build_plan(*, quick: bool, sensors: str | None, calibrate: bool, with_bvh: b
     if quick:
         cells = [("wave", "N"), ("walk", "A"), ("cmu_walk", "B")]
     else:
-        cells = [(m, v) for m in MOTIONS for v in ("N", "A", "B")]
+        cells = [(m, v) for m in ALL_MOTIONS for v in ("N", "A", "B")]
+    seeds: dict[tuple[str, str], int] = {}
     for motion, variant in cells:
         seed += 1
-        if MOTIONS[motion][0][0] == "--bvh" and not with_bvh:
+        seeds[(motion, variant)] = seed
+        if ALL_MOTIONS[motion][0][0] == "--bvh" and not with_bvh:
             continue
         subject = NOMINAL if variant == "N" else VARIANTS[motion]["AB".index(variant)]
-        duration = QUICK_DURATION_S if quick else MOTIONS[motion][2]
-        log = plan.add_log(_subject_log(motion, variant, subject, seed, duration))
-        # The motion-capture walks start and end out of view (3-6.5 m across a view 2.2 m wide at 2.8 m):
-        # their accuracy runs track the longest stretch with the person in view; the whole logs are
-        # tracked too, for what the tracker does while nobody is there
-        bvh = log.needs_bvh
-        run = RunSpec(log, sensors=sensors or ALL_SENSORS, calibrate=calibrate, in_view_only=bvh)
-        plan.accuracy.append(run)
-        if bvh:
+        duration = QUICK_DURATION_S if quick else ALL_MOTIONS[motion][2]
+        # a walk across has the noise of its motion in place (the seeds of the matrix before it had both)
+        log_seed = seeds.get((motion.removesuffix("_across"), variant), seed)
+        log = plan.add_log(_subject_log(motion, variant, subject, log_seed, duration))
+        # The walks across start and end out of view (3-6.5 m across a view 2.2 m wide at 2.8 m): their
+        # runs track the longest stretch with the person in view; the whole logs are tracked too, for
+        # what the tracker does while nobody is there
+        run = RunSpec(log, sensors=sensors or ALL_SENSORS, calibrate=calibrate, in_view_only=log.across)
+        if log.across:
+            plan.across.append(run)
             plan.whole.append((RunSpec(log, sensors=sensors or ALL_SENSORS, calibrate=calibrate), run))
+        else:
+            plan.accuracy.append(run)
 
     fusion_logs = ["wave-N"] if quick else ["wave-N", "walk-N"]
     for name in fusion_logs:
@@ -195,8 +219,8 @@ def build_plan(*, quick: bool, sensors: str | None, calibrate: bool, with_bvh: b
         plan.fusion += [("3D only", RunSpec(log, "tof")), ("2D only", RunSpec(log, "camera", init_from=fused)),
                         ("3D + 2D", fused)]
     laser_logs = ["walk-A"] if quick else ["walk-N", "cmu_walk-N", "meredith_walk-N", "bow-N"]
-    plan.laser = [(RunSpec(plan.logs[n], "tof,camera", in_view_only=plan.logs[n].needs_bvh),
-                   RunSpec(plan.logs[n], ALL_SENSORS, in_view_only=plan.logs[n].needs_bvh))
+    plan.laser = [(RunSpec(plan.logs[n], "tof,camera", in_view_only=plan.logs[n].across),
+                   RunSpec(plan.logs[n], ALL_SENSORS, in_view_only=plan.logs[n].across))
                   for n in laser_logs if n in plan.logs]
     calib_logs = ["walk-A"] if quick else ["wave-A", "wave-B", "walk-A", "walk-B"]
     plan.calibration = [(RunSpec(plan.logs[n], ALL_SENSORS), RunSpec(plan.logs[n], ALL_SENSORS, calibrate=True))
@@ -209,6 +233,7 @@ def build_plan(*, quick: bool, sensors: str | None, calibrate: bool, with_bvh: b
     if not quick:
         recovery += [("recovery-jump-walk", "walk", 8.0, ("jump:4:0.3,0.3",)),
                      ("recovery-leave-bow", "bow", 10.0, ("leave:5-6.5",))]
+    seed = 100 + sum(m not in ACROSS for m, _ in cells)  # (their seeds from before the walks across were added)
     for name, motion, duration, events in recovery:
         seed += 1
         log = plan.add_log(LogSpec(name=name, motion=motion, height_m=NOMINAL[0], girth=NOMINAL[1],
@@ -468,12 +493,15 @@ def _write_csv(path: Path, header: list[str], rows: list[list[Any]]) -> None:
                              else (f"{v:.3f}" if isinstance(v, float) else v) for v in row])
 
 
-def accuracy_table(plan: Plan, results: dict[tuple, dict]) -> tuple[list[str], list[str], list[list[Any]], list[str]]:
-    header = ["log", "motion", "height m", "girth", "distance m", "yaw deg", "sensors", "calibrate",
-              "frames in view / all", "mean mm", "median mm", "max mm", "within 10 cm %", "tracked %",
-              "torso/head mm", "arms mm", "legs mm", "mean all frames mm", "out of view: lost %"]
+ACCURACY_HEADER = ["log", "motion", "height m", "girth", "distance m", "yaw deg", "sensors", "calibrate",
+                   "frames in view / all", "mean mm", "median mm", "max mm", "within 10 cm %", "tracked %",
+                   "torso/head mm", "arms mm", "legs mm", "mean all frames mm", "out of view: lost %"]
+
+
+def _accuracy_rows(runs: list[RunSpec], results: dict[tuple, dict]) -> tuple[list[list[Any]], list[str]]:
+    """One row per run of `ACCURACY_HEADER` (in-view figures), and the failed runs."""
     rows, errors = [], []
-    for run in plan.accuracy:
+    for run in runs:
         r = results[run.key]
         log = run.log
         base = [log.name, log.motion, f"{log.height_m:g}", f"{log.girth:g}", f"{log.distance_m:g}",
@@ -487,43 +515,68 @@ def accuracy_table(plan: Plan, results: dict[tuple, dict]) -> tuple[list[str], l
                      ev["max_error_mm"], ev["within_10cm_pct"], ev["tracked_pct"], _group(ev, "torso/head"),
                      _group(ev, "arms"), _group(ev, "legs"), r["eval"]["mean_error_mm"],
                      ev["out_of_view_lost_pct"]])
-    evs = [results[run.key]["in_view"] for run in plan.accuracy
+    return rows, errors
+
+
+def _overall_lines(runs: list[RunSpec], results: dict[tuple, dict]) -> list[str]:
+    """The pooled in-view figures of `runs` against the targets."""
+    evs = [results[run.key]["in_view"] for run in runs
            if "eval" in results[run.key] and results[run.key]["in_view"]["pose_frames"]]
-    alls = [results[run.key]["eval"] for run in plan.accuracy if "eval" in results[run.key]]
-    lines = []
-    if evs:
-        n = sum(_n(e) for e in evs)
-        mean = sum(e["mean_error_mm"] * _n(e) for e in evs) / n
-        within = sum(e["within_10cm_pct"] * _n(e) for e in evs) / n
-        frames = sum(e["pose_frames"] for e in evs)
-        tracked = sum(e["tracked_pct"] * e["pose_frames"] for e in evs) / frames
-        every = all(e["tracked_pct"] >= 100.0 for e in evs)
-        worst = max(evs, key=lambda e: e["mean_error_mm"])
-        n_all = sum(_n(e) for e in alls)
-        mean_all = sum(e["mean_error_mm"] * _n(e) for e in alls) / n_all
-        out_frames = sum(e["out_of_view_frames"] for e in evs)
-        out_lost = sum((e["out_of_view_lost_pct"] or 0.0) * e["out_of_view_frames"] / 100.0 for e in evs)
-        lines = [
-            f"Overall, {len(evs)} logs, {frames} frames with the person in view (at least "
-            f"{IN_VIEW_FRACTION:.0%} of the joints in the depth image), {n} joint estimates, pooled over every "
-            "frame and joint:",
+    alls = [results[run.key]["eval"] for run in runs if "eval" in results[run.key]]
+    if not evs:
+        return []
+    n = sum(_n(e) for e in evs)
+    mean = sum(e["mean_error_mm"] * _n(e) for e in evs) / n
+    within = sum(e["within_10cm_pct"] * _n(e) for e in evs) / n
+    frames = sum(e["pose_frames"] for e in evs)
+    tracked = sum(e["tracked_pct"] * e["pose_frames"] for e in evs) / frames
+    every = all(e["tracked_pct"] >= 100.0 for e in evs)
+    worst = max(evs, key=lambda e: e["mean_error_mm"])
+    n_all = sum(_n(e) for e in alls)
+    mean_all = sum(e["mean_error_mm"] * _n(e) for e in alls) / n_all
+    out_frames = sum(e["out_of_view_frames"] for e in evs)
+    out_lost = sum((e["out_of_view_lost_pct"] or 0.0) * e["out_of_view_frames"] / 100.0 for e in evs)
+    return [
+        f"Overall, {len(evs)} logs, {frames} frames with the person in view (at least "
+        f"{IN_VIEW_FRACTION:.0%} of the joints in the depth image), {n} joint estimates, pooled over every "
+        "frame and joint:",
+        "",
+        "| figure | measured | target | met |",
+        "|---|---|---|---|",
+        f"| mean joint error | {mean:.1f} mm | <= {TARGET_MEAN_MM:.0f} mm | {_f(mean <= TARGET_MEAN_MM)} |",
+        f"| joints within 10 cm | {within:.2f} % | >= {TARGET_WITHIN_PCT:.0f} % | "
+        f"{_f(within >= TARGET_WITHIN_PCT)} |",
+        f"| frames tracked | {tracked:.2f} % | every frame | {_f(every)} |",
+        "",
+        f"Worst log: {Path(worst['poses']).parent.parent.name} ({worst['mean_error_mm']:.1f} mm mean). "
+        f"Over every frame of these runs, in view or not: {mean_all:.1f} mm mean"
+        + (f"; {out_frames} frames out of view, {100.0 * out_lost / out_frames:.1f} % of them reported lost."
+           if out_frames else "."),
+    ]
+
+
+def accuracy_table(plan: Plan, results: dict[tuple, dict]) -> tuple[list[str], list[str], list[list[Any]], list[str]]:
+    """The issue's matrix (rows and overall), then the walks across the view in a section of their own.
+    Returns (header, lines after the table, rows, failed runs); the CSV holds the rows of both."""
+    rows, errors = _accuracy_rows(plan.accuracy, results)
+    lines = _overall_lines(plan.accuracy, results)
+    if plan.across:
+        across_rows, across_errors = _accuracy_rows(plan.across, results)
+        errors += across_errors
+        lines += [
             "",
-            "| figure | measured | target | met |",
-            "|---|---|---|---|",
-            f"| mean joint error | {mean:.1f} mm | <= {TARGET_MEAN_MM:.0f} mm | {_f(mean <= TARGET_MEAN_MM)} |",
-            f"| joints within 10 cm | {within:.2f} % | >= {TARGET_WITHIN_PCT:.0f} % | "
-            f"{_f(within >= TARGET_WITHIN_PCT)} |",
-            f"| frames tracked | {tracked:.2f} % | every frame | {_f(every)} |",
+            "### Walking across the view",
             "",
-            f"Worst log: {Path(worst['poses']).parent.parent.name} ({worst['mean_error_mm']:.1f} mm mean). "
-            f"Over every frame of these runs, in view or not: {mean_all:.1f} mm mean"
-            + (f"; {out_frames} frames out of view, {100.0 * out_lost / out_frames:.1f} % of them reported lost."
-               if out_frames else "."),
+            "The same motion capture as recorded, travelling across the view (yaw 90 +-30 degrees: beyond the "
+            "issue's +-30; the person walks in and out of a view 2.2 m wide at 2.8 m), not part of the figures "
+            "above. These runs track only the longest stretch with the person in view (`voodoo track "
+            "--start/--end`, from the truth's `tof_visible_fraction`).",
             "",
-            "The motion-capture walks start and end out of view (they cover 3-6.5 m across a view 2.2 m wide at "
-            "2.8 m), so their rows above track only the longest stretch with the person in view (`voodoo track "
-            "--start/--end`, from the truth's `tof_visible_fraction`). Tracked whole (the person walks into the "
-            "view after the tracker started), they give:",
+            *_md(ACCURACY_HEADER, across_rows),
+            "",
+            *_overall_lines(plan.across, results),
+            "",
+            "Tracked whole (the person walks into the view after the tracker started), they give:",
             "",
             *_md(["log", "frames in view / all", "mean in view mm", "within 10 cm in view %", "tracked in view %",
                   "mean all frames mm", "out of view: lost %"],
@@ -532,9 +585,10 @@ def accuracy_table(plan: Plan, results: dict[tuple, dict]) -> tuple[list[str], l
                   for w, _ in plan.whole if "eval" in results[w.key]
                   for e in [results[w.key]["in_view"]]]),
         ]
+        rows += across_rows
     if errors:
         lines += ["", "Runs that failed: " + "; ".join(errors)]
-    return header, lines, rows, errors
+    return ACCURACY_HEADER, lines, rows, errors
 
 
 def fusion_table(plan: Plan, results: dict[tuple, dict]) -> tuple[list[str], list[str], list[list[Any]]]:

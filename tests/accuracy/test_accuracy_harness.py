@@ -25,18 +25,27 @@ def test_plan_covers_the_issue(matrix, quick):
     plan = matrix.build_plan(quick=quick, sensors=None, calibrate=False, with_bvh=True)
     again = matrix.build_plan(quick=quick, sensors=None, calibrate=False, with_bvh=True)
     assert plan.logs == again.logs  # deterministic, seeds included
-    seeds = [log.seed for log in plan.logs.values()]
+    seeds = [log.seed for log in plan.logs.values() if not log.across]
     assert len(set(seeds)) == len(seeds)
+    for log in plan.logs.values():  # a walk across has the noise of the same motion in place
+        if log.across:
+            assert log.seed == plan.logs[log.name.replace("_across", "")].seed
     motions = {run.log.motion for run in plan.accuracy}
     if not quick:
         assert motions == {"bow", "wave", "walk", "cmu_walk", "cmu_hop", "meredith_walk"}
-    for run in plan.accuracy:
+    for run in plan.accuracy + plan.across:
         log = run.log
         assert 1.575 - 1e-9 <= log.height_m <= 1.925 + 1e-9  # +-10 % of 1.75 m
         assert 0.8 <= log.girth <= 1.2
         assert 2.0 <= log.distance_m <= 4.0
-        base = matrix.MOTIONS[log.motion][1]
+        base = matrix.ALL_MOTIONS[log.motion][1]
         assert abs(log.yaw_deg - base) <= 30.0
+    for run in plan.accuracy:  # the issue's matrix: the person faces the robot within +-30 degrees ...
+        if run.log.motion != "walk":  # (... but for the built-in walk to and fro across the view)
+            assert abs(run.log.yaw_deg) <= 30.0
+    if not quick:
+        assert {run.log.motion for run in plan.across} == {"cmu_walk_across", "cmu_hop_across",
+                                                            "meredith_walk_across"}
     assert [label for label, _ in plan.fusion[:3]] == ["3D only", "2D only", "3D + 2D"]
     assert [run.sensors for _, run in plan.fusion[:3]] == ["tof", "camera", "tof,camera"]
     for without, with_ in plan.calibration:
@@ -44,9 +53,10 @@ def test_plan_covers_the_issue(matrix, quick):
         assert abs(with_.log.height_m / 1.75 - 1) >= 0.1 - 1e-9
     for without, with_ in plan.laser:
         assert "laser" not in without.sensors and "laser" in with_.sensors
-    # the motion-capture logs: accuracy on the stretch in view, and the whole log besides
-    assert all(run.in_view_only == run.log.needs_bvh for run in plan.accuracy)
-    assert {whole.log.name for whole, _ in plan.whole} == {r.log.name for r in plan.accuracy if r.log.needs_bvh}
+    # the walks across: accuracy on the stretch in view, and the whole log besides; the rest stays in view
+    assert not any(run.in_view_only for run in plan.accuracy)
+    assert all(run.in_view_only and run.log.across for run in plan.across)
+    assert {whole.log.name for whole, _ in plan.whole} == {r.log.name for r in plan.across}
     kinds = {e.split(":")[0] for run in plan.recovery for e in run.log.events}
     assert kinds == {"leave", "jump"}
     # every run's log is planned; the 2D-only run starts from the fused run, which is planned too
@@ -58,9 +68,12 @@ def test_simulate_arguments(matrix):
     plan = matrix.build_plan(quick=False, sensors=None, calibrate=False, with_bvh=True)
     args = plan.logs["cmu_walk-A"].simulate_args(Path("x.mcap"))
     assert args[:2] == ["simulate", "--bvh"] and args[2].endswith("cmu_131_01_walk.bvh")
+    assert args[3] == "--in-place"  # a treadmill in front of the robot
     assert "--duration" not in args  # the whole file
-    assert args[args.index("--yaw") + 1] == "120"
+    assert args[args.index("--yaw") + 1] == "30"
     assert args[-2:] == ["-o", "x.mcap"]
+    across = plan.logs["cmu_walk_across-A"].simulate_args(Path("x.mcap"))
+    assert "--in-place" not in across and across[across.index("--yaw") + 1] == "120"
     leave = next(r.log for r in plan.recovery if "leave" in r.log.events[0])
     assert "--event" in leave.simulate_args(Path("y.mcap"))
 
@@ -75,7 +88,7 @@ def _fake_eval(mean_mm, n=10, tracked=100.0):
 
 
 def test_tables_from_fake_results(matrix, tmp_path):
-    plan = matrix.build_plan(quick=True, sensors=None, calibrate=False, with_bvh=True)
+    plan = matrix.build_plan(quick=False, sensors=None, calibrate=False, with_bvh=True)
     results = {}
     for k, run in enumerate(plan.runs(matrix.TABLES)):
         in_view = {**_fake_eval(30.0 + k), "all_frames": 12, "out_of_view_frames": 2, "out_of_view_lost_pct": 50.0}
@@ -87,10 +100,11 @@ def test_tables_from_fake_results(matrix, tmp_path):
                                              "frames_lost": 3, "lost_detected": True, "first_lost_s": 1.2,
                                              "reinitialised_s": 2.1, "recovered_s": 2.4, "recovery_s": 0.4,
                                              "error_after_mm": 40.0, "error_at_1s_mm": 35.0}]
-    path = matrix.write_results(plan, results, matrix.TABLES, tmp_path, ["--quick"], ["$ voodoo simulate ..."])
+    path = matrix.write_results(plan, results, matrix.TABLES, tmp_path, [], ["$ voodoo simulate ..."])
     text = path.read_text()
     for title in ("## Accuracy per log", "## Fusion", "## Laser", "## Shape calibration", "## Recovery",
-                  "| mean joint error |", "3D only", "2D only", "3D + 2D", "| cmu_walk-B | 10 / 12 |"):
+                  "| mean joint error |", "3D only", "2D only", "3D + 2D", "| cmu_walk_across-B | 10 / 12 |",
+                  "### Walking across the view"):
         assert title in text
     for name in matrix.TABLES:
         rows = (tmp_path / f"{name}.csv").read_text().splitlines()
