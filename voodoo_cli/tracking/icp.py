@@ -16,6 +16,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from voodoo_cli.model.body import BodyModel
+from voodoo_cli.model.transforms import invert
 from voodoo_cli.tracking.bands import BandTable, band_rows, band_table
 from voodoo_cli.tracking.boxes import PointGroups, resolve_overlap
 from voodoo_cli.tracking.closest_point import closest_point_on_limbs
@@ -134,16 +135,6 @@ def _to_limb(R: np.ndarray, t: np.ndarray, limb: np.ndarray, p: np.ndarray) -> n
                      Rg[2] * d0 + Rg[5] * d1 + Rg[8] * d2])  # fmt: skip
 
 
-def _rigid_inverse(T: np.ndarray) -> np.ndarray:
-    """(..., 4, 4) inverses of rigid transforms (transpose the rotation)."""
-    out = np.zeros(T.shape)
-    Rt = np.swapaxes(T[..., :3, :3], -1, -2)
-    out[..., :3, :3] = Rt
-    out[..., :3, 3] = -np.einsum("...ij,...j->...i", Rt, T[..., :3, 3])
-    out[..., 3, 3] = 1.0
-    return out
-
-
 def _as_transforms(R: np.ndarray, t: np.ndarray) -> np.ndarray:
     out = np.zeros((R.shape[0], 4, 4))
     out[:, :3, :3] = R
@@ -195,7 +186,7 @@ def run_icp(
     has_parent = tables.parent >= 0
     posture_limb = np.flatnonzero(has_parent[tables.hold_limb])
     parent_rows = tables.parent[has_parent]
-    start_rel = _rigid_inverse(limb2fixed[parent_rows]) @ limb2fixed[has_parent]  # (P, 4, 4) limb in parent
+    start_rel = invert(limb2fixed[parent_rows]) @ limb2fixed[has_parent]  # (P, 4, 4) limb in parent
     min_w = settings.joints.min_limb_weight
     seconds = dict.fromkeys(STEP_STAGES, 0.0)
     steps: list[StepTiming] = []
@@ -270,7 +261,7 @@ def run_icp(
             wanted = np.zeros((L, 4, 4))
             wanted[has_parent] = goal[parent_rows] @ start_rel
             wanted[~has_parent] = T[~has_parent]
-            D = _rigid_inverse(T) @ wanted  # the wanted pose in the current limb frame
+            D = invert(T) @ wanted  # the wanted pose in the current limb frame
             li = tables.hold_limb[posture_limb]
             x_h = tables.hold_points[:, posture_limb]
             p_h = np.einsum("kij,jk->ik", D[li, :3, :3], x_h) + D[li, :3, 3].T

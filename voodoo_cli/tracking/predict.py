@@ -7,6 +7,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from voodoo_cli.model.transforms import invert
+
 __all__ = ["PREDICTORS", "predict"]
 
 
@@ -49,24 +51,14 @@ def _joints(prev: np.ndarray, last: np.ndarray, s: float, root: int, parent: np.
     out = _root(prev, last, s, root)
     if parent is None:
         return out
-    inv = _inverse
     has = np.flatnonzero(parent >= 0)
-    rel_prev = inv(prev[parent[has]]) @ prev[has]
-    rel_last = inv(last[parent[has]]) @ last[has]
+    rel_prev = invert(prev[parent[has]]) @ prev[has]
+    rel_last = invert(last[parent[has]]) @ last[has]
     rel = np.zeros(last.shape)
     rel[has] = _scaled_motion(rel_prev, rel_last, s) @ rel_last
     for i in _top_down(parent):  # parents before children (10 limbs: a loop over limbs, not points)
         if parent[i] >= 0:
             out[i] = out[parent[i]] @ rel[i]
-    return out
-
-
-def _inverse(T: np.ndarray) -> np.ndarray:
-    out = np.zeros(T.shape)
-    Rt = np.swapaxes(T[..., :3, :3], -1, -2)
-    out[..., :3, :3] = Rt
-    out[..., :3, 3] = -np.einsum("...ij,...j->...i", Rt, T[..., :3, 3])
-    out[..., 3, 3] = 1.0
     return out
 
 

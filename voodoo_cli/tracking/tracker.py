@@ -15,6 +15,7 @@ from dataclasses import replace
 import numpy as np
 
 from voodoo_cli.model.body import BodyModel
+from voodoo_cli.model.transforms import invert
 from voodoo_cli.sensors.types import Measurements
 from voodoo_cli.tracking.arm_postures import ARM_POSTURES, arm_sides, pose_arm
 from voodoo_cli.tracking.boxes import PointGroups, body_box_mask, candidate_pairs, downsample, resolve_overlap
@@ -509,7 +510,7 @@ class Tracker:
         """`poses` (L, 4, 4) with the arm limbs of `donor` (L, 4, 4), carried by the torso (the same pose
         relative to the root limb)."""
         out = poses.copy()
-        carry = poses[self._root] @ np.linalg.inv(donor[self._root])
+        carry = poses[self._root] @ invert(donor[self._root])
         arms = [i for i, n in enumerate(self.body.limb_names) if n.endswith(("upper_arm", "lower_arm"))]
         out[arms] = carry @ donor[arms]
         return out
