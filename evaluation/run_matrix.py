@@ -659,25 +659,35 @@ def laser_table(plan: Plan, results: dict[tuple, dict]) -> tuple[list[str], list
 
 def calibration_table(plan: Plan, results: dict[tuple, dict]) -> tuple[list[str], list[str], list[list[Any]]]:
     header = ["log", "height m", "girth", "mean without mm", "mean with mm", "change %", "within 10 cm without %",
-              "within 10 cm with %", "model stature without m", "model stature with m", "calibration in header",
-              "warnings with --calibrate"]
+              "within 10 cm with %", "model stature without m", "model stature with m", "thigh girth fitted",
+              "thigh girth true", "calibration in header", "warnings with --calibrate"]
     rows = []
     for without, with_ in plan.calibration:
         ra, rb = results[without.key], results[with_.key]
         a, b = ra.get("in_view"), rb.get("in_view")
         log = without.log
         if a is None or b is None:
-            rows.append([log.name, f"{log.height_m:g}", f"{log.girth:g}", *[None] * 9])
+            rows.append([log.name, f"{log.height_m:g}", f"{log.girth:g}", *[None] * 11])
             continue
         rows.append([log.name, f"{log.height_m:g}", f"{log.girth:g}", a["mean_error_mm"], b["mean_error_mm"],
                      _change(a["mean_error_mm"], b["mean_error_mm"]), a["within_10cm_pct"], b["within_10cm_pct"],
                      f"{ra['header']['stature_m']:.3f}", f"{rb['header']['stature_m']:.3f}",
+                     _thigh_girth(rb["header"]["calibration"]), f"{log.height_m / 1.75 * log.girth:.3f}",
                      rb["header"]["calibration"] is not None,
                      "; ".join(w.split(".mcap: ", 1)[-1] for w in rb["warnings"])[:200] or "none"])
     lines = ["Subjects at least 10 % off the default body (1.75 m, girth x1); tracked with every sensor, without and "
              "with `--calibrate`. Target: the error drops measurably with calibration and the fitted sizes are in "
-             "the poses header. Model stature = rest-pose top of the head of the header's body model."]
+             "the poses header. Model stature = rest-pose top of the head of the header's body model. Thigh girth "
+             "= the thigh half-axes of the body the log was tracked with over the body model's (the chosen round's: "
+             "the height scale alone when the calibration kept the height-scaled model); true: the simulated "
+             "subject's, height / 1.75 x girth."]
     return header, lines, rows
+
+
+def _thigh_girth(calibration: dict[str, Any] | None) -> str | None:
+    """Mean thigh half-axis ratio (fitted / body model) of a poses header's calibration report."""
+    limb = (calibration or {}).get("limbs", {}).get("l_upper_leg")
+    return f"{sum(limb['ratio'][:4]) / 4:.3f}" if limb else None
 
 
 def recovery_table(plan: Plan, results: dict[tuple, dict]) -> tuple[list[str], list[str], list[list[Any]]]:

@@ -63,6 +63,11 @@ def test_the_fitted_sizes_are_in_the_header(small_person):
         assert limb["fitted"]["length_m"] == pytest.approx(body.limb(name).length_m, abs=1e-4)
         assert set(limb["default"]) == {"bottom_radii_m", "top_radii_m", "length_m"}
     assert report["scale"] < 0.95  # a 1.55 m person against the 1.75 m body model
+    # the girth from the outline: the simulated half-axes are the default's x 1.55 / 1.75 x 0.8 = 0.71 (the
+    # simulated waist is 9 % narrower than the model's torso there: measured thighs 0.68, torso 0.62)
+    for name, rel in (("l_upper_leg", 0.12), ("torso", 0.2)):
+        assert report["groups"][name.removeprefix("l_")]["radii"] == "width"
+        assert np.mean(report["limbs"][name]["ratio"][:4]) == pytest.approx(1.55 / 1.75 * 0.8, rel=rel)
     assert report["residual_m"]["after"] <= report["residual_m"]["before"]
     first = json.loads(calibrated.read_text().splitlines()[1])
     for name, limb in first["limbs"].items():  # every frame carries the calibrated sizes

@@ -31,7 +31,13 @@ from voodoo_cli.errors import ConfigError
 from voodoo_cli.model import BodyModel
 from voodoo_cli.settings_io import deep_merge, shipped_document
 from voodoo_cli.tracking.calibrate_body import limb_groups, resized_body
-from voodoo_cli.tracking.calibrate_fit import FitFrame, FitSettings, assign_points, fit_group
+from voodoo_cli.tracking.calibrate_fit import (
+    FitFrame,
+    FitSettings,
+    assign_points,
+    fit_group,
+    silhouette_width_ratio,
+)
 from voodoo_cli.validation import validate
 
 __all__ = [
@@ -45,9 +51,10 @@ __all__ = [
 
 FORMAT = "voodoo-calibration-settings"
 METHOD = (
-    "voodoo shape calibration v1: track the first window_s seconds with the height-scaled body model; fit each "
-    "limb group's half-axes and length (left/right pairs jointly) to the points assigned to it (signed "
-    "point-to-surface distance), the tracked joint centres and the floor, regularised toward the default "
+    "voodoo shape calibration v2: track the first window_s seconds with the height-scaled body model; size "
+    "each thick limb group's girth from the width of its outline in the depth points and fit each limb "
+    "group's length (left/right pairs jointly) to the points assigned to it (signed point-to-surface "
+    "distance), the tracked joint centres and the floor, regularised toward the default "
     "proportions (scipy.optimize.least_squares, soft-L1); re-track the window and repeat; track the log with "
     "the best round's sizes"
 )
@@ -244,8 +251,10 @@ def _fit_round(
     log_ratios, weights = [], []
     groups = limb_groups(base)
     # thick limbs first: their radii are fitted; limbs thinner than min_fit_radius_m (ToF noise and the
-    # neighbours' points swamp their curvature) take the thick limbs' mean girth factor and fit their length
-    thick = {g: float(np.mean(base_params[base.limb_names.index(n[0]), :4]) * scale) >= settings.fit.min_fit_radius_m
+    # neighbours' points swamp their curvature and outline) take the thick limbs' mean girth factor and fit
+    # their length. Judged on the body model's sizes, not the person's: a tall person's upper arm (5.1 cm
+    # at 1.925 m) is still an arm beside the torso, whose outline read 1.8 times too wide
+    thick = {g: float(np.mean(base_params[base.limb_names.index(n[0]), :4])) >= settings.fit.min_fit_radius_m
              for g, n in groups.items()}  # fmt: skip
     girth_logs, girth_w = [], []
     for group in sorted(groups, key=lambda g: not thick[g]):
@@ -254,10 +263,18 @@ def _fit_round(
         if group in settings.scaled_groups:
             continue  # sized with the overall scale below
         start = current.limb(names[0]).params.copy()
-        if not thick[group] and girth_logs:
+        radii = None if thick[group] else "fixed"
+        width = None
+        if thick[group] and settings.fit.radii == "width":
+            # the girth from the outline, the length from the joints (a larger limb set further back fits
+            # the visible front about as well: the points alone do not fix the girth)
+            width = silhouette_width_ratio(names, fit_frames, assigned)
+            if width is not None:
+                start[:4] *= np.clip(width.ratio, lo, hi)
+            radii = "fixed"
+        elif not thick[group] and girth_logs:
             start[:4] = base_params[i0, :4] * scale * np.exp(np.average(girth_logs, weights=girth_w))
-        fit = fit_group(names, fit_frames, assigned, base, start, scale, settings.fit,
-                        radii=None if thick[group] else "fixed")  # fmt: skip
+        fit = fit_group(names, fit_frames, assigned, base, start, scale, settings.fit, radii=radii)
         if fit is None:
             figures[group] = {"limbs": list(names), "instances": 0}
             continue
@@ -273,6 +290,7 @@ def _fit_round(
         figures[group] = {
             "limbs": list(names),
             "radii": (settings.fit.radii if thick[group] else "girth of the thick limbs"),
+            **({"width_ratio": round(width.ratio, 4), "width_instances": width.instances} if width else {}),
             "instances": fit.instances,
             "points": fit.points,
             "median_distance_mm_before": round(1000 * fit.median_distance_before_m, 2),

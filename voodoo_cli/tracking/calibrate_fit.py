@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.sparse import lil_matrix
+from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from voodoo_cli.model import BodyModel
@@ -41,7 +42,17 @@ from voodoo_cli.tracking.closest_point import closest_point_on_limbs
 
 _FLOOR_MARGIN_M = 0.05  # points this close above the floor are not assigned to any limb
 
-__all__ = ["FitFrame", "FitSettings", "GroupFit", "assign_points", "fit_group", "floor_limbs", "joint_targets"]
+# the silhouette width is read between these fractions of a limb's length (the ends overlap the neighbours)
+_WIDTH_SPAN = (0.15, 0.85)
+# a pixel straddling an outline integrates the limb and what lies behind it (a ToF "mixed pixel"): the
+# flying-pixel filter drops most of them, so the points miss about half a pixel column on either side
+_EDGE_PIXELS = 1.0
+_WIDTH_MIN_POINTS = 20
+
+__all__ = [
+    "FitFrame", "FitSettings", "GroupFit", "WidthRatio", "assign_points", "fit_group", "floor_limbs",
+    "joint_targets", "silhouette_width_ratio",
+]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -62,7 +73,8 @@ class FitSettings:
     rotation_prior_rad: float
     translation_prior_m: float
     joint_target: str  # "partner" | "midpoint"
-    radii: str  # "free" (four half-axes) | "girth" (one factor for all four) | "fixed" (length only)
+    radii: str  # "free" (four half-axes) | "girth" (one factor for all four) | "width" (that factor from the
+    # silhouette width, then the length alone) | "fixed" (length only)
     min_fit_radius_m: float  # thinner groups (mean half-axis) take the others' girth instead of a fit
     max_evaluations: int
 
@@ -92,6 +104,65 @@ class GroupFit:
     median_distance_before_m: float
     median_distance_after_m: float
     success: bool
+
+
+@dataclass(frozen=True)
+class WidthRatio:
+    """Measured over model silhouette half-width of one group: the median `ratio` over `instances` views."""
+
+    ratio: float
+    instances: int
+
+
+def silhouette_width_ratio(group: tuple[str, ...], frames: list[FitFrame],
+                           assigned: list[tuple[np.ndarray, np.ndarray]]) -> WidthRatio | None:
+    """How much wider the person's limbs of `group` look than the model they were tracked with.
+
+    A depth sensor sees a limb's front and its outline: the points' spread across the line of sight (and
+    across the limb's axis) is the limb's width, whatever the depth noise, while the curvature of the arc
+    is lost in a few centimetres of ToF noise and a larger cylinder set further back fits the front as
+    well. Pixels sample the image evenly, so the points' offsets across the limb are uniform between the
+    two outlines: the 5..95th percentile spread is 0.9 times the width. The sensor is at the fixed frame's
+    origin (as in `fit_quality.FieldOfView`: a few centimetres either way hardly turn the line of sight).
+    Per instance (frame x limb, the middle of the limb, at least `_WIDTH_MIN_POINTS` points, not seen
+    end-on) the measured half-width is divided by the model's across that line of sight (the elliptic
+    section's support, tapered as the points lie); None when no instance qualifies.
+    """
+    ratios = []
+    for frame, (pidx, plimb) in zip(frames, assigned):
+        idx = frame.body.limb_index()
+        params = frame.body.params()
+        for name in group:
+            i = idx[name]
+            a0, b0, a1, b1, length = params[i]
+            T = frame.limb2fixed[i]
+            q = _to_limb(T, frame.points_xyz[pidx[plimb == i]])  # (3, n) limb frame
+            s = q[2] / length
+            q, s = q[:, (s > _WIDTH_SPAN[0]) & (s < _WIDTH_SPAN[1])], s[(s > _WIDTH_SPAN[0]) & (s < _WIDTH_SPAN[1])]
+            if s.size < _WIDTH_MIN_POINTS:
+                continue
+            sight = T[:3, :3].T @ (T[:3, :3] @ np.array([0.0, 0.0, 0.5 * length]) + T[:3, 3])  # limb frame
+            across_norm = float(np.hypot(sight[0], sight[1]))
+            if across_norm < 0.5 * float(np.linalg.norm(sight)):
+                continue  # seen nearly end-on: no outline to measure
+            c = np.array([-sight[1], sight[0]]) / across_norm  # across the limb and the line of sight
+            u = c @ q[:2]  # (n,) offsets across the limb as the sensor sees them
+            # the points sit at pixel centres: n columns a pitch apart across a width W = n pitch have the
+            # variance (W^2 - pitch^2) / 12, whether the columns are few (a thigh at 4 m: five) or many. The
+            # pitch is the points' median spacing across the line of sight, where range noise leaves them.
+            across = np.column_stack([u, q[2]])
+            pitch = float(np.median(cKDTree(across).query(across, k=2)[0][:, 1]))
+            measured = 0.5 * float(np.sqrt(12.0 * np.var(u) + pitch**2))
+            # once more without the points beyond that outline (another limb's, a stray pixel)
+            keep = np.abs(u - np.median(u)) <= measured + pitch
+            measured = 0.5 * (float(np.sqrt(12.0 * np.var(u[keep]) + pitch**2)) + _EDGE_PIXELS * pitch)
+            a = a0 + (a1 - a0) * s
+            b = b0 + (b1 - b0) * s
+            model = float(np.mean(np.sqrt((a * c[0]) ** 2 + (b * c[1]) ** 2)))
+            ratios.append(measured / model)
+    if not ratios:
+        return None
+    return WidthRatio(float(np.median(ratios)), len(ratios))
 
 
 def _to_limb(T: np.ndarray, p: np.ndarray) -> np.ndarray:
