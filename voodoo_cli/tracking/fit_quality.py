@@ -93,6 +93,7 @@ class FitScore:
     model_to_data_m: float  # RMS of the truncated model -> view costs of the visible model samples
     n_model_samples: int  # model samples that were compared (not occluded, cell not empty)
     support: float  # of the visible model samples not hidden by a nearer measurement, those seen within tau_m
+    # (each weighted by the cosine between its normal and the direction to the sensor, horizontally)
     in_view: float = 1.0  # of the model samples facing the sensor, those inside its field of view
 
     @property
@@ -191,6 +192,15 @@ def fit_score(
     compared = np.isfinite(seen) & unhidden
     cost = np.minimum(np.abs(rng[compared] - seen[compared]), tau_m)
     m2d = float(np.sqrt(np.mean(cost**2))) if cost.size else float(tau_m)
-    n_unhidden = int(np.count_nonzero(unhidden))
-    support = float(np.count_nonzero(compared & (seen < rng + tau_m)) / n_unhidden) if n_unhidden else 0.0
+    # the support weighs each sample by how squarely it faces the sensor: a sample on the model's outline
+    # is seen at a grazing angle (mixed pixels, dropouts), and a person thinner than the model leaves the
+    # model's outline on the wall behind (a thin subject at 2 m: support 0.40-0.52 against the loss
+    # threshold 0.45 while tracked well), where a model on nothing misses its front as well
+    to_sensor = -horizontal[facing]
+    n_h = wn[facing] - np.outer(wn[facing] @ up, up)
+    w = np.einsum("ij,ij->i", n_h, to_sensor) / np.maximum(
+        np.linalg.norm(n_h, axis=1) * np.linalg.norm(to_sensor, axis=1), 1e-9)  # fmt: skip
+    w = np.clip(w, 0.0, 1.0)
+    total_w = float(np.sum(w[unhidden]))
+    support = float(np.sum(w[compared & (seen < rng + tau_m)]) / total_w) if total_w > 0 else 0.0
     return FitScore(d2m, m2d, int(cost.size), support, in_view)
