@@ -74,3 +74,20 @@ def test_a_person_half_out_of_view_keeps_its_support_with_the_field(seed):
     moved = T.copy()
     moved[:, 0, 3] -= 0.25  # 25 cm nearer the sensor than the person: still poorly supported
     assert fit_score(person, view, moved, human.params(), samples, 0.1, field).support < 0.5
+
+
+def test_the_field_is_seen_from_the_sensors_height():
+    """A camera 1.35 m up sees the floor only from 3.5 m on and the person's legs 2 m away only above 0.57
+    m: from the frame's origin on the floor the far floor sits at elevation 0 and the shins seem in view."""
+    rng = np.random.default_rng(5)
+    sensor = np.array([0.1, 0.0, 1.35])
+    el = np.radians(rng.uniform(-17.3 - 4.0, 17.3 - 4.0, 6000))  # tilted 4 degrees down
+    az = np.radians(rng.uniform(-21.8, 21.8, 6000))
+    d = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    t_floor = np.where(d[2] < 0, -sensor[2] / np.minimum(d[2], -1e-9), np.inf)
+    t = np.minimum(t_floor, 6.0 / d[0])  # the floor, or a wall 6 m ahead
+    pts = sensor[:, None] + d * t
+    shin, chest = np.array([[2.1], [0.0], [0.3]]), np.array([[2.1], [0.0], [1.2]])
+    seen_from_sensor = FieldOfView.of_points(pts, BASIS, sensor)
+    assert not seen_from_sensor.inside(shin, BASIS)[0] and seen_from_sensor.inside(chest, BASIS)[0]
+    assert FieldOfView.of_points(pts, BASIS).inside(shin, BASIS)[0]  # the floor origin's mistake

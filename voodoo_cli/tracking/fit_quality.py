@@ -43,22 +43,28 @@ def _wrap(angle_rad: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class FieldOfView:
-    """The angular extent of what a depth sensor at the fixed frame's origin saw, from every point of a
-    frame: azimuth about `up` relative to the points' mean direction `centre_rad` (so a view across the
-    +-180 degree line is no special case), and elevation above the horizontal (rad). A 360-degree sensor
-    has no sides (`full_turn`)."""
+    """The angular extent of what a depth sensor at `origin_xyz` (fixed frame; the frame's origin when the
+    measurements do not say where the sensor is) saw, from every point of a frame: azimuth about `up`
+    relative to the points' mean direction `centre_rad` (so a view across the +-180 degree line is no
+    special case), and elevation above the horizontal (rad). A 360-degree sensor has no sides
+    (`full_turn`). The elevation needs the sensor's height: seen from the floor under a camera 1.35 m up,
+    the far floor (elevation 0) would hide that the camera never sees the shins of a person 2 m away."""
 
     centre_rad: float
     azimuth_rad: tuple[float, float]
     elevation_rad: tuple[float, float]
     full_turn: bool
+    origin_xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     @classmethod
-    def of_points(cls, points: np.ndarray, basis: np.ndarray) -> FieldOfView | None:
-        """From points (3, N) fixed frame and the (3, 3) horizontal basis (rows: two horizontals, up)."""
+    def of_points(cls, points: np.ndarray, basis: np.ndarray,
+                  origin_xyz: np.ndarray | None = None) -> FieldOfView | None:
+        """From points (3, N) fixed frame, the (3, 3) horizontal basis (rows: two horizontals, up) and the
+        sensor's position (3,) in the fixed frame (None: the origin)."""
         if points.shape[1] < 10:
             return None
-        local = basis @ points[:, :: max(1, points.shape[1] // _FIELD_SAMPLE)]
+        origin = np.zeros(3) if origin_xyz is None else np.asarray(origin_xyz, dtype=float).reshape(3)
+        local = basis @ (points[:, :: max(1, points.shape[1] // _FIELD_SAMPLE)] - origin[:, None])
         az = np.arctan2(local[1], local[0])
         centre = float(np.arctan2(np.sin(az).mean(), np.cos(az).mean()))
         rel = _wrap(az - centre)
@@ -66,11 +72,15 @@ class FieldOfView:
         a_lo, a_hi = np.percentile(rel, _FIELD_PERCENTILES)
         e_lo, e_hi = np.percentile(el, _FIELD_PERCENTILES)
         full = bool(a_hi - a_lo > np.deg2rad(300.0))
-        return cls(centre, (float(a_lo), float(a_hi)), (float(e_lo), float(e_hi)), full)
+        return cls(centre, (float(a_lo), float(a_hi)), (float(e_lo), float(e_hi)), full,
+                   (float(origin[0]), float(origin[1]), float(origin[2])))  # fmt: skip
+
+    def _local(self, points: np.ndarray, basis: np.ndarray) -> np.ndarray:
+        return basis @ (points - np.asarray(self.origin_xyz)[:, None])
 
     def inside(self, points: np.ndarray, basis: np.ndarray) -> np.ndarray:
         """(N,) bool: points (3, N) fixed frame well inside the field (`_FIELD_MARGIN_RAD` from its border)."""
-        local = basis @ points
+        local = self._local(points, basis)
         el = np.arctan2(local[2], np.hypot(local[0], local[1]))
         ok = (el > self.elevation_rad[0] + _FIELD_MARGIN_RAD) & (el < self.elevation_rad[1] - _FIELD_MARGIN_RAD)
         if not self.full_turn:
@@ -82,7 +92,7 @@ class FieldOfView:
         """Whether any of the points (3, N) lies within `margin_rad` of the view's left or right side."""
         if self.full_turn or not points.shape[1]:
             return False
-        local = basis @ points
+        local = self._local(points, basis)
         az = _wrap(np.arctan2(local[1], local[0]) - self.centre_rad)
         return bool(az.min() < self.azimuth_rad[0] + margin_rad or az.max() > self.azimuth_rad[1] - margin_rad)
 

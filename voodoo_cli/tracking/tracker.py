@@ -92,6 +92,8 @@ class Tracker:
 
         self._recent_support: list[float] = []  # support of the last good tracked frames (`_support_collapsed`)
         self._checked_ns: int | None = None  # when the track was last checked against a fresh start (`recheck_s`)
+        self._good_ns: int | None = None  # stamp of the last frame that fitted (not bad)
+        self._long_lost = False  # this re-initialisation follows a loss longer than init.max_gap_s
 
     def _set_body(self, body: BodyModel) -> None:
         self.body = body
@@ -128,6 +130,10 @@ class Tracker:
         elif self._poses is None or self._lost or self._stale(int(stamp_ns)):
             after_gap = not self._lost and self._poses is not None  # a frame long after the last: a fresh start
             reinit = self._lost or after_gap
+            # a person lost for longer than a gap (gone from the view and back) is a fresh start for the arms
+            # too: the last good pose's arms say nothing about them (the waving arm hung down for a second)
+            self._long_lost = bool(self._lost and self._good_ns is not None
+                                   and int(stamp_ns) - self._good_ns > s.init.max_gap_s * 1e9)  # fmt: skip
             self._history.clear()
             start = self._initialise_depth(points, weights, measurements, after_gap=after_gap)
             if start is None:
@@ -186,6 +192,7 @@ class Tracker:
             self._recent_support = [*self._recent_support[-(_HISTORY - 1) :], support]
         if not bad:
             self._good_poses = poses
+            self._good_ns = int(stamp_ns)
             if not self._provisional:
                 self._trusted_poses = poses
         if status == "tracking" and not rays_only:  # (a 2D-only track's root drifts: no heading from it)
@@ -377,7 +384,7 @@ class Tracker:
             poses = turn_around(poses, self._mirror)
         arms = s.init.arm_hypotheses
         # (and when a provisional track first sees the whole person: its arms were fitted to part of them)
-        if (arms == "always" and not self._lost) or (arms != "never" and (after_gap or whole)):
+        if (arms == "always" and not self._lost) or (arms != "never" and (after_gap or whole or self._long_lost)):
             # (the arms of a provisional track were fitted to part of the person: no benefit of the doubt)
             poses, score = self._arm_postures(poses, score, points, weights, measurements, cluster, view,
                                               0.0 if whole else _POSTURE_MARGIN)  # fmt: skip
@@ -549,7 +556,8 @@ class Tracker:
         does not widen it)."""
         depth = depth_only(measurements)
         xyz = points if depth is measurements else np.asarray(depth.points_xyz, dtype=float).T
-        return FieldOfView.of_points(xyz, horizontal_basis(self.up_fixed)) if xyz.size else None
+        origin = measurements.viewpoint_xyz if measurements.viewpoint_xyz is not None else self._viewpoint
+        return FieldOfView.of_points(xyz, horizontal_basis(self.up_fixed), origin) if xyz.size else None
 
     def _support_collapsed(self, support: float, n_body_box: int) -> bool:
         """The support fell below `loss.min_support` and below `loss.collapse_ratio` times the median of the
