@@ -121,9 +121,10 @@ def silhouette_width_ratio(group: tuple[str, ...], frames: list[FitFrame],
     A depth sensor sees a limb's front and its outline: the points' spread across the line of sight (and
     across the limb's axis) is the limb's width, whatever the depth noise, while the curvature of the arc
     is lost in a few centimetres of ToF noise and a larger cylinder set further back fits the front as
-    well. Pixels sample the image evenly, so the points' offsets across the limb are uniform between the
-    two outlines: the 5..95th percentile spread is 0.9 times the width. The sensor is at the fixed frame's
-    origin (as in `fit_quality.FieldOfView`: a few centimetres either way hardly turn the line of sight).
+    well. Pixels sample the image evenly, so the points' offsets across the limb are evenly spread between
+    the two outlines, and their variance gives the width. The line of sight is taken from the fixed
+    frame's origin: for the upright torso and thighs that are measured, the sensor's height runs along
+    the limb and does not turn it.
     Per instance (frame x limb, the middle of the limb, at least `_WIDTH_MIN_POINTS` points, not seen
     end-on) the measured half-width is divided by the model's across that line of sight (the elliptic
     section's support, tapered as the points lie); None when no instance qualifies.
@@ -138,7 +139,8 @@ def silhouette_width_ratio(group: tuple[str, ...], frames: list[FitFrame],
             T = frame.limb2fixed[i]
             q = _to_limb(T, frame.points_xyz[pidx[plimb == i]])  # (3, n) limb frame
             s = q[2] / length
-            q, s = q[:, (s > _WIDTH_SPAN[0]) & (s < _WIDTH_SPAN[1])], s[(s > _WIDTH_SPAN[0]) & (s < _WIDTH_SPAN[1])]
+            middle = (s > _WIDTH_SPAN[0]) & (s < _WIDTH_SPAN[1])
+            q, s = q[:, middle], s[middle]
             if s.size < _WIDTH_MIN_POINTS:
                 continue
             sight = T[:3, :3].T @ (T[:3, :3] @ np.array([0.0, 0.0, 0.5 * length]) + T[:3, 3])  # limb frame

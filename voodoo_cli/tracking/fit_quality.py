@@ -191,7 +191,8 @@ def fit_score(
     wn = wn.reshape(-1, 3)
     up = view.basis[2]
     horizontal = world - np.outer(world @ up, up)
-    facing = np.einsum("ij,ij->i", wn, horizontal) < 0.0  # the normal points back towards the sensor
+    outward = np.einsum("ij,ij->i", wn, horizontal)  # (N,) normal along the line of sight, horizontally
+    facing = outward < 0.0  # the normal points back towards the sensor
     in_view = 1.0
     if field is not None:
         n_facing = int(np.count_nonzero(facing))
@@ -206,10 +207,8 @@ def fit_score(
     # is seen at a grazing angle (mixed pixels, dropouts), and a person thinner than the model leaves the
     # model's outline on the wall behind (a thin subject at 2 m: support 0.40-0.52 against the loss
     # threshold 0.45 while tracked well), where a model on nothing misses its front as well
-    to_sensor = -horizontal[facing]
     n_h = wn[facing] - np.outer(wn[facing] @ up, up)
-    w = np.einsum("ij,ij->i", n_h, to_sensor) / np.maximum(
-        np.linalg.norm(n_h, axis=1) * np.linalg.norm(to_sensor, axis=1), 1e-9)  # fmt: skip
+    w = -outward[facing] / np.maximum(np.linalg.norm(n_h, axis=1) * np.linalg.norm(horizontal[facing], axis=1), 1e-9)
     w = np.clip(w, 0.0, 1.0)
     total_w = float(np.sum(w[unhidden]))
     support = float(np.sum(w[compared & (seen < rng + tau_m)]) / total_w) if total_w > 0 else 0.0

@@ -93,7 +93,6 @@ class Tracker:
         self._recent_support: list[float] = []  # support of the last good tracked frames (`_support_collapsed`)
         self._checked_ns: int | None = None  # when the track was last checked against a fresh start (`recheck_s`)
         self._good_ns: int | None = None  # stamp of the last frame that fitted (not bad)
-        self._long_lost = False  # this re-initialisation follows a loss longer than init.max_gap_s
 
     def _set_body(self, body: BodyModel) -> None:
         self.body = body
@@ -132,10 +131,10 @@ class Tracker:
             reinit = self._lost or after_gap
             # a person lost for longer than a gap (gone from the view and back) is a fresh start for the arms
             # too: the last good pose's arms say nothing about them (the waving arm hung down for a second)
-            self._long_lost = bool(self._lost and self._good_ns is not None
-                                   and int(stamp_ns) - self._good_ns > s.init.max_gap_s * 1e9)  # fmt: skip
+            long_lost = bool(self._lost and self._good_ns is not None
+                             and int(stamp_ns) - self._good_ns > s.init.max_gap_s * 1e9)  # fmt: skip
             self._history.clear()
-            start = self._initialise_depth(points, weights, measurements, after_gap=after_gap)
+            start = self._initialise_depth(points, weights, measurements, after_gap=after_gap, long_lost=long_lost)
             if start is None:
                 return self._lost_result(stamp_ns, t_start)
             initialising = True
@@ -258,18 +257,18 @@ class Tracker:
     # --- initialisation -----------------------------------------------------------------------
     def _initialise_depth(self, points: np.ndarray, weights: np.ndarray, measurements: Measurements,
                           extra: np.ndarray | None = None, whole: bool = False,
-                          after_gap: bool = False, recheck: bool = False) -> np.ndarray | None:
+                          after_gap: bool = False, recheck: bool = False, long_lost: bool = False) -> np.ndarray | None:
         """`_initialise` on the depth camera's points only (a laser's single line of points does not find
         a person, features.py)."""
         init_m = depth_only(measurements)
         if init_m is measurements:
-            return self._initialise(points, weights, measurements, extra, whole, after_gap, recheck)
+            return self._initialise(points, weights, measurements, extra, whole, after_gap, recheck, long_lost)
         return self._initialise(np.ascontiguousarray(init_m.points_xyz.T), init_m.point_weights, init_m, extra, whole,
-                                after_gap, recheck)  # fmt: skip
+                                after_gap, recheck, long_lost)  # fmt: skip
 
     def _initialise(self, points: np.ndarray, weights: np.ndarray, measurements: Measurements,
                     extra: np.ndarray | None = None, whole: bool = False,
-                    after_gap: bool = False, recheck: bool = False) -> np.ndarray | None:
+                    after_gap: bool = False, recheck: bool = False, long_lost: bool = False) -> np.ndarray | None:
         """Start poses (L, 4, 4) for a first or re-initialised frame, or None when no person is found.
 
         The person's cluster gets the rest model at every heading hypothesis, each fitted by a few ICP
@@ -288,7 +287,8 @@ class Tracker:
 
         Then the colour camera's face blob may turn the fit around (`_faces_away`), and each arm may be
         re-started from typical postures (`_arm_postures`; `init.arm_hypotheses`: by default only when
-        `after_gap`, a frame more than `init.max_gap_s` after the last one, and on the `whole` look).
+        `after_gap`, a frame more than `init.max_gap_s` after the last one, on a re-initialisation after a
+        loss longer than that (`long_lost`), and on the `whole` look).
         """
         s = self.settings
         first = self._good_poses is None
@@ -384,7 +384,7 @@ class Tracker:
             poses = turn_around(poses, self._mirror)
         arms = s.init.arm_hypotheses
         # (and when a provisional track first sees the whole person: its arms were fitted to part of them)
-        if (arms == "always" and not self._lost) or (arms != "never" and (after_gap or whole or self._long_lost)):
+        if (arms == "always" and not self._lost) or (arms != "never" and (after_gap or whole or long_lost)):
             # (the arms of a provisional track were fitted to part of the person: no benefit of the doubt)
             poses, score = self._arm_postures(poses, score, points, weights, measurements, cluster, view,
                                               0.0 if whole else _POSTURE_MARGIN)  # fmt: skip
