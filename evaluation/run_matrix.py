@@ -10,8 +10,8 @@ What it runs, all through the real `voodoo` command (each command is printed bef
 1. `voodoo simulate` of every log of the plan (built-in motions bow/wave/walk and the real motion capture
    in ../shared/data/bvh/), for a nominal subject and two varied ones per motion (height +-10 %, girth
    +-20 %, distance 2-4 m, orientation +-30 deg), plus logs with leave/jump events. Fixed seeds: the
-   logs are byte-identical from run to run and are reused when the command that made them is unchanged
-   (`--fresh` regenerates them).
+   logs are byte-identical from run to run and are reused when the command that made them and the
+   simulator's code (`voodoo_cli/sim/`, fingerprinted) are unchanged (`--fresh` regenerates them).
 2. `voodoo track` of every run (a log with a sensor selection, with or without `--calibrate`), always
    with `--force`: the tracker's code changes without its settings changing.
 3. `voodoo eval --format json` of every run against the log's own ground truth; recovery runs are also
@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import hashlib
 import json
 import math
 import os
@@ -281,11 +282,20 @@ def _short(path_or_arg: str) -> str:
         return path_or_arg
 
 
+def _simulator_fingerprint() -> str:
+    """A hash of the simulator's source: a log made by other simulator code is made again."""
+    sim = Path(__file__).resolve().parent.parent / "voodoo_cli" / "sim"
+    digest = hashlib.sha256()
+    for source in sorted(sim.glob("*.py")):
+        digest.update(source.name.encode() + b"\0" + source.read_bytes())
+    return digest.hexdigest()[:16]
+
+
 def simulate(log: LogSpec, work: Path, fresh: bool, lines: list[str]) -> Path:
     path = work / "logs" / f"{log.name}.mcap"
     stamp = path.with_suffix(".cmd")
     args = log.simulate_args(path)
-    wanted = json.dumps(args)
+    wanted = json.dumps({"command": args, "simulator": _simulator_fingerprint()})
     if not fresh and path.exists() and stamp.exists() and stamp.read_text() == wanted:
         print(f"  (reusing {_short(str(path))}: made by the same command)", flush=True)
         lines.append(f"$ {_shown(args)}")

@@ -83,6 +83,23 @@ def test_ray_ranges_from_the_depth_camera():
     assert np.all(np.isnan(camera_only.ray_ranges_m))  # no depth fused: no range, no gate (2D only)
 
 
+def test_ray_top_directions_point_at_each_blobs_top_edge():
+    """The tracker tells a face (skin up to the hairline) from a nape (skin below the hair) by the blob's
+    top edge: each skin ray comes with the direction through the top row of its blob, at its column."""
+    img, _ = _thin_hand_scene()
+    intr = camera()
+    c = ColorObservation("/rgb", "rgb_optical", 0, img, intr, np.eye(4))
+    m = build_measurements(dataclasses.replace(frame(with_laser=False), color=c), load_sensor_settings(),
+                           frozenset({"camera"}))  # fmt: skip
+    assert m.ray_top_directions_xyz.shape == (m.n_rays, 3)
+    K = intr.K
+    uv_top = (m.ray_top_directions_xyz[:, :2] / m.ray_top_directions_xyz[:, 2:]) * K[[0, 1], [0, 1]] + K[:2, 2]
+    uv_mid = (m.ray_directions_xyz[:, :2] / m.ray_directions_xyz[:, 2:]) * K[[0, 1], [0, 1]] + K[:2, 2]
+    face = int(np.argmin(np.abs(uv_mid[:, 0] - 150)))
+    assert uv_top[face] == pytest.approx([uv_mid[face, 0], 200 - 42], abs=1.5)  # the ellipse's top row
+    assert np.allclose(np.linalg.norm(m.ray_top_directions_xyz, axis=1), 1.0)
+
+
 def test_unfused_depth_points_are_kept_for_initialisation_only():
     f = frame()
     s = load_sensor_settings()

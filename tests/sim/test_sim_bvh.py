@@ -11,6 +11,7 @@ import pytest
 from sim_testlib import make_log, read_messages
 
 from voodoo_cli.errors import ConfigError, InputError
+from voodoo_cli.sim.body import SOLE_BELOW_ANKLE_M
 from voodoo_cli.sim.bvh import (
     bvh_motion,
     bvh_rest_height,
@@ -20,7 +21,7 @@ from voodoo_cli.sim.bvh import (
     read_bvh,
 )
 from voodoo_cli.sim.options import SimOptions
-from voodoo_cli.sim.skeleton import HANIM_JOINTS, JOINT_INDEX
+from voodoo_cli.sim.skeleton import HANIM_JOINTS, JOINT_INDEX, rest_skeleton
 
 DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "bvh"
 REAL = {
@@ -74,6 +75,18 @@ def test_forward_kinematics_agrees_with_bvhio(name):
             if joint.Name in data.names:
                 expected = np.array(list(joint.PositionWorld))
                 assert np.allclose(world[frame, data.names.index(joint.Name)], expected, atol=1e-3)
+
+
+@needs_data
+@pytest.mark.parametrize("name", sorted(REAL))
+def test_real_bvh_subjects_stand_on_the_floor(name):
+    """The lower shoe's sole (`SOLE_BELOW_ANKLE_M` x size under the lower ankle) is on the floor in a
+    walk's stance: within 3 cm in half the frames, never more than 2.5 cm into it. (The file's lowest
+    point as the floor left CMU's shoes 4-6 cm in the air: the toe end sites float over its floor.)"""
+    motion = bvh_motion(DATA / name, height_m=1.75)
+    ankles = motion.samples[:, [JOINT_INDEX["l_talocrural"], JOINT_INDEX["r_talocrural"]], 2]
+    sole = ankles.min(axis=1) - SOLE_BELOW_ANKLE_M
+    assert -0.025 < sole.min() and 0.0 <= np.median(sole) < 0.03, np.percentile(sole, [0, 50, 100])
 
 
 @needs_data
@@ -225,11 +238,16 @@ def test_tiny_bvh_conventions(tmp_path):
     motion = bvh_motion(path)
     assert motion.fps == pytest.approx(25.0)
     assert guess_unit_scale(180.0)[0] == "cm"
-    # rest height: head end site (88+20+50+20 = 178) to the toes (88-80-8 = 0): 1.78 m in cm
-    assert motion.height_m == pytest.approx(1.78)
+    # stature: the head joint 88+70 = 158 cm stands 150 cm over the ankles (88-80 = 8 cm), against the
+    # H-Anim figure's 1.621-0.068 m at 1.75 m
+    rest = rest_skeleton(1.75)
+    s = 1.50 / (rest[JOINT_INDEX["skullbase"], 2] - rest[JOINT_INDEX["l_talocrural"], 2])
+    assert motion.height_m == pytest.approx(1.75 * s)
     P = motion.samples
-    # Y up -> z up, scaled to metres, floor at 0: the head joint at 88+70 = 158 cm, toes at 0
-    assert P[0, JOINT_INDEX["skullbase"], 2] == pytest.approx(1.58)
+    # Y up -> z up, scaled to metres; the floor where the shoes stand, SOLE_BELOW_ANKLE_M x s under the ankle
+    floor = 0.08 - SOLE_BELOW_ANKLE_M * s
+    assert P[0, JOINT_INDEX["skullbase"], 2] == pytest.approx(1.58 - floor)
+    assert P[0, JOINT_INDEX["l_talocrural"], 2] == pytest.approx(SOLE_BELOW_ANKLE_M * s)
     # facing +x; the left side is +y; file +Z (forward) becomes +x
     assert P[0, JOINT_INDEX["l_hip"], 1] == pytest.approx(0.10)
     forearm = P[1, JOINT_INDEX["l_radiocarpal"]] - P[1, JOINT_INDEX["l_elbow"]]

@@ -32,12 +32,16 @@ def _stack(body, poses):
     return np.stack([poses[n] for n in body.limb_names])
 
 
-def _face_ray(body, poses, range_m=None):
-    face = body.features_xyz(poses)["face"]
+def _face_ray(body, poses, range_m=None, top_m=0.11, drop_m=0.0):
+    """A skin blob's ray through the face point (`drop_m` lower), its top edge `top_m` above the face point
+    (a face: up to the hairline, 11 cm; a nape seen past a head turned away: -0.03 m, 0.07 m lower)."""
+    face = body.features_xyz(poses)["face"] - np.array([0.0, 0.0, drop_m])
     d = face - CAMERA_XYZ
     r = np.linalg.norm(d)
+    top = face + np.array([0.0, 0.0, drop_m + top_m]) - CAMERA_XYZ
     extra = dict(ray_origins_xyz=CAMERA_XYZ[None].copy(), ray_directions_xyz=(d / r)[None], ray_weights=np.ones(1),
-                 ray_features=("skin",), ray_sizes_px=np.full(1, 50.0))  # fmt: skip
+                 ray_features=("skin",), ray_sizes_px=np.full(1, 50.0),
+                 ray_top_directions_xyz=(top / np.linalg.norm(top))[None])  # fmt: skip
     extra["ray_ranges_m"] = np.array([r - 0.08 if range_m is None else range_m])
     return extra
 
@@ -62,6 +66,60 @@ def test_face_seen_needs_a_skin_ray_near_the_face_at_an_agreeing_range():
     beside = face + np.array([0.0, 0.3, 0.0])  # a hand beside the head
     assert face_seen(beside, o, d, ("skin",), None, 0.12, 0.4) is None
     assert face_seen(face, o, d, ("l_hand",), None, 0.12, 0.4) is None  # a labelled hand is no face
+
+
+def test_face_seen_wants_the_skin_to_reach_above_the_face_point():
+    """A face's skin reaches up to the hairline; the nape seen past a head turned away stops below the hair."""
+    o, d = np.zeros((1, 3)), np.array([[1.0, 0.0, 0.0]])
+    face, up = np.array([2.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
+
+    def top(rise_m):
+        t = np.array([2.0, 0.0, rise_m])
+        return (t / np.linalg.norm(t))[None]
+
+    kw = dict(head_up=up, head_length_m=0.275)
+    assert face_seen(face, o, d, ("skin",), np.array([1.95]), 0.12, 0.4, tops=top(0.11), **kw) is not None
+    assert face_seen(face, o, d, ("skin",), np.array([1.95]), 0.12, 0.4, tops=top(-0.03), **kw) is None
+    assert face_seen(face, o, d, ("skin",), None, 0.12, 0.4, tops=top(0.11), **kw) is not None  # range unknown
+    assert face_seen(face, o, d, ("skin",), None, 0.12, 0.4, tops=top(0.01), **kw) is None
+    # a head lying on its side: the rise is measured along the head's axis, not the vertical
+    sideways = np.array([0.0, 1.0, 0.0])
+    assert face_seen(face, o, d, ("skin",), None, 0.12, 0.4, tops=top(0.11), head_up=sideways,
+                     head_length_m=0.275) is None  # fmt: skip
+    assert face_seen(face, o, d, ("skin",), None, 0.12, 0.4, tops=None, **kw) is not None  # no tops: not judged
+
+
+def test_a_nape_blob_does_not_turn_a_model_facing_away(human):
+    """The person faces away; the camera sees the skin of the nape below the hair (7 cm below the face point,
+    its top 3 cm below): no reason to turn the model to face the camera."""
+    tracker = Tracker(human, load_settings())
+    truth = _stack(human, pose_body(human, facing_camera(2.5)))
+    away = turn_around(truth, mirror_limbs(human.limb_names))
+    poses = {n: away[i] for i, n in enumerate(human.limb_names)}
+    nape = measurements(render(human, poses), **_face_ray(human, poses, top_m=-0.03, drop_m=0.07))
+    assert not tracker._faces_away(away, nape)
+    face = measurements(render(human, poses), **_face_ray(human, poses, drop_m=0.07))
+    assert tracker._faces_away(away, face)  # the same blob reaching up to a hairline is a face
+
+
+def test_a_face_seen_while_tracking_turns_a_model_fitted_back_to_front(human):
+    """Tracking starts back to front (forced); the camera sees the face in every frame: after
+    `heading.face_frames` frames the model faces the camera and stays so. A nape leaves it as it is."""
+    truth = pose_body(human, facing_camera(2.6, yaw_rad=0.3))
+    backwards = turn_around(_stack(human, truth), mirror_limbs(human.limb_names))
+    start = {n: backwards[i] for i, n in enumerate(human.limb_names)}
+    n = load_settings().heading.face_frames
+    assert n >= 1
+    for blob, turned in ((dict(), True), (dict(top_m=-0.03, drop_m=0.07), False)):
+        tracker = Tracker(human, load_settings())
+        m = measurements(_scene(human, truth), **_face_ray(human, truth, **blob))
+        cosines = [_forward_toward_camera(tracker.track(0, m, init=start))]
+        cosines += [_forward_toward_camera(tracker.track(k * 66_000_000, m)) for k in range(1, n + 3)]
+        assert cosines[0] < 0.0
+        if turned:
+            assert all(c < 0.0 for c in cosines[:n - 1]) and all(c > 0.9 for c in cosines[n:]), cosines
+        else:
+            assert all(c < 0.0 for c in cosines), cosines
 
 
 def test_a_face_blob_says_a_model_fitted_back_to_front_faces_away(human):

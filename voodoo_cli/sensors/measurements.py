@@ -141,6 +141,7 @@ def build_measurements(
     ray_w: list[np.ndarray] = []
     ray_size: list[np.ndarray] = []
     ray_range: list[np.ndarray] = []
+    ray_top: list[np.ndarray] = []
     features: list[str] = []
     use_skin = bool({"camera", "skin"} & sensors)
     use_keypoints = bool({"camera", "keypoints"} & sensors)
@@ -172,7 +173,14 @@ def build_measurements(
                 ):
                     factor = np.array([color.intrinsics.width / img_w, color.intrinsics.height / img_h])
                     uv = (uv + 0.5) * factor - 0.5
+                # the middle of each blob's top edge (pixel centres: the top row's centre is y + 0)
+                top_uv = np.array([(b.centroid_uv[0], float(b.bbox_xywh[1])) for b in blobs])
+                if color.intrinsics.width > 0 and color.intrinsics.height > 0 and (
+                    (color.intrinsics.width, color.intrinsics.height) != (img_w, img_h)
+                ):
+                    top_uv = (top_uv + 0.5) * factor - 0.5
                 o, d = pixels_to_rays(uv, color.intrinsics, color.camera2fixed)
+                ray_top.append(pixels_to_rays(top_uv, color.intrinsics, color.camera2fixed)[1])
                 ray_o.append(o)
                 ray_d.append(d)
                 ray_w.append(np.full(len(blobs), np.nan))
@@ -189,6 +197,7 @@ def build_measurements(
             o, d, kw, labels, kp_counts = _keypoint_rays(frame.keypoints, settings)
             ray_o.append(o)
             ray_d.append(d)
+            ray_top.append(d)
             ray_w.append(kw)
             ray_size.append(np.zeros(len(labels)))
             ray_range.append(np.full(len(labels), np.nan))
@@ -209,6 +218,7 @@ def build_measurements(
         ray_features=tuple(features),
         ray_sizes_px=cat(ray_size, (0,)),
         ray_ranges_m=cat(ray_range, (0,)),
+        ray_top_directions_xyz=cat(ray_top, (0, 3)),
         range_tolerance_m=settings.skin.depth_gate.range_tolerance_m,
         counts=counts,
         feature_weights={"face": w.face, "hand": w.hand},

@@ -49,7 +49,8 @@ class Measurements:
     "skin" candidate blob (paper 3.1: all skin-candidate regions are handed on) with the face or a
     hand by proximity of the ray to their reference points, or drops it. `ray_weights` of a "skin"
     candidate is NaN: the tracker gives it the face or hand weight of the feature it is assigned to.
-    `ray_sizes_px` (M,) blob area in pixels (0 for keypoints), a hint for the association.
+    `ray_sizes_px` (M,) blob area in pixels (0 for keypoints), a hint for the association;
+    `ray_top_directions_xyz` (M, 3) the direction through the top of the blob (see the field).
     `ray_ranges_m` (M,) distance from the ray's origin along it to the blob's surface, measured by
     the depth sensor (the blob's median depth), NaN where unknown (no depth fused, the blob outside the
     depth camera's view, a keypoint); with `range_tolerance_m` the tracker rejects a candidate whose
@@ -79,6 +80,10 @@ class Measurements:
     ray_features: tuple[str, ...] = ()
     ray_sizes_px: np.ndarray = field(default_factory=lambda: _empty((0,)))
     ray_ranges_m: np.ndarray | None = None  # (M,) or None = all unknown (older producers)
+    # (M, 3) unit direction from the ray's origin through the middle of the blob's top edge (its bounding
+    # box's top row, at the centroid's column): a face's skin reaches up to the hairline, the nape's seen
+    # past a head turned away only to below the hair. The ray's own direction for keypoints; None: unknown.
+    ray_top_directions_xyz: np.ndarray | None = None
     range_tolerance_m: float = 0.4
     labelled_xyz: np.ndarray = field(default_factory=lambda: _empty((0, 3)))
     labelled_limbs: tuple[str, ...] = ()

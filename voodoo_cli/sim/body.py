@@ -18,7 +18,7 @@ import numpy as np
 from voodoo_cli.sim.primitives import Ellipsoid, Material, Primitive, TaperedCapsule
 from voodoo_cli.sim.skeleton import JOINT_INDEX as J
 
-__all__ = ["BODY_PART_NAMES", "SKIN", "body_primitives"]
+__all__ = ["BODY_PART_NAMES", "SKIN", "SOLE_BELOW_ANKLE_M", "body_primitives"]
 
 SKIN = Material((224 / 255, 172 / 255, 140 / 255), 0.65)
 SHIRT = Material((45 / 255, 75 / 255, 145 / 255), 0.55)
@@ -59,11 +59,17 @@ def _hand(wrist: np.ndarray, elbow: np.ndarray, forward: np.ndarray, s: float, g
     return Ellipsoid(wrist + 0.085 * s * along, R, np.array([0.092 * s, 0.046 * s * g, 0.022 * s * g]), SKIN, name)
 
 
+_FOOT_DROP_M, _FOOT_HALF_HEIGHT_M = 0.033, 0.038  # the shoe's centre below the ankle, its half height (1.75 m)
+# How far the sole lies below the ankle joint for a 1.75 m subject (scales with height): where a motion's
+# floor must be for the shoes to stand on it (`bvh.bvh_motion`).
+SOLE_BELOW_ANKLE_M = _FOOT_DROP_M + _FOOT_HALF_HEIGHT_M
+
+
 def _foot(ankle: np.ndarray, forward: np.ndarray, s: float, g: float, name: str) -> Ellipsoid:
     fwd = np.array([forward[0], forward[1], 0.0])
     R = _frame(fwd if np.linalg.norm(fwd) > 1e-6 else np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0]))
-    centre = ankle + 0.05 * s * R[:, 0] - np.array([0.0, 0.0, 0.033 * s])
-    return Ellipsoid(centre, R, np.array([0.125 * s, 0.047 * s * g, 0.038 * s]), SHOES, name)
+    centre = ankle + 0.05 * s * R[:, 0] - np.array([0.0, 0.0, _FOOT_DROP_M * s])
+    return Ellipsoid(centre, R, np.array([0.125 * s, 0.047 * s * g, _FOOT_HALF_HEIGHT_M * s]), SHOES, name)
 
 
 def body_primitives(joints_xyz: np.ndarray, height_m: float, girth_scale: float) -> list[Primitive]:

@@ -13,7 +13,8 @@ centimetres) and frame rate (the `Frame Time` line). Here:
   PyMO/Meredith and Mixamo names, then by common substrings with a side marker.
 - `bvh_motion` converts Y-up to z-up (REP-103: x = Z_bvh forward, y = X_bvh left, z = Y_bvh up),
   scales to metres (unit guessed from the skeleton's size unless given) and to the requested
-  height, puts the floor at z = 0, turns the subject to face +x at the first frame and centres
+  height (the stature of the H-Anim figure whose skull base stands as high over its ankles), puts the
+  floor where the lower shoe stands (`_stature_and_floor`), turns the subject to face +x at the first frame and centres
   its path on the origin. `in_place` takes the subject's travel over the floor away (a treadmill:
   the root's horizontal path smoothed over one second is subtracted from every joint), keeping the
   gait, its sway and any turning, so that a walk stays where the simulator puts the person.
@@ -30,8 +31,9 @@ from scipy.ndimage import uniform_filter1d
 from scipy.spatial.transform import Rotation
 
 from voodoo_cli.errors import InputError
+from voodoo_cli.sim.body import SOLE_BELOW_ANKLE_M
 from voodoo_cli.sim.motions import SampledMotion
-from voodoo_cli.sim.skeleton import HANIM_JOINTS
+from voodoo_cli.sim.skeleton import HANIM_JOINTS, JOINT_INDEX, rest_skeleton
 
 __all__ = [
     "BvhData",
@@ -292,6 +294,25 @@ def bvh_rest_height(data: BvhData) -> float:
     return float(rest[:, 1].max() - rest[:, 1].min())
 
 
+def _stature_and_floor(P: np.ndarray) -> tuple[float, float]:
+    """(stature m, floor height m) of H-Anim joints P (F, 16, 3), z up, at the file's size.
+
+    A file's lowest point is no floor (CMU toe end sites float 5 cm over its floor, and a 5th percentile
+    of them put the simulated shoes 4-6 cm up in the air), and its rest pose no stature (CMU's stands
+    with the legs 20 degrees apart, 5 cm short). Here the floor is where the shoes (`SOLE_BELOW_ANKLE_M`
+    under the ankle) of the lower foot stand in the 10 % lowest frames (one foot is on the ground in
+    every step; a hop's flights are the higher frames), and the stature that of the H-Anim figure
+    whose skull base stands as high over its ankles as the subject's in its 10 % most upright frames.
+    """
+    ankles = P[:, [JOINT_INDEX["l_talocrural"], JOINT_INDEX["r_talocrural"]], 2].min(axis=1)  # (F,)
+    stance = float(np.percentile(ankles, 10.0))
+    over = float(np.percentile(P[:, JOINT_INDEX["skullbase"], 2] - stance, 90.0))
+    rest = rest_skeleton(1.75)
+    rest_over = float(rest[JOINT_INDEX["skullbase"], 2] - rest[JOINT_INDEX["l_talocrural"], 2])
+    s = over / rest_over  # the subject's size against the 1.75 m figure
+    return 1.75 * s, stance - SOLE_BELOW_ANKLE_M * s
+
+
 def guess_unit_scale(rest_height_units: float) -> tuple[str, float]:
     """The unit (name, metres per unit) that makes the rest skeleton closest to a typical adult's height."""
     best = min(UNIT_SCALES.items(), key=lambda kv: abs(np.log(rest_height_units * kv[1] / _TYPICAL_HEIGHT_M)))
@@ -310,14 +331,13 @@ def bvh_motion(path: str | Path, height_m: float | None = None, scale: float | N
     if rest_height <= 0.0:
         raise InputError("the rest skeleton has no height (all offsets zero?)", path=data.path)
     metres_per_unit = guess_unit_scale(rest_height)[1] if scale is None else scale
-    natural_height = rest_height * metres_per_unit
-    factor = metres_per_unit * (1.0 if height_m is None else height_m / natural_height)
-    world = bvh_world_positions(data) * factor  # (F, N, 3) metres, Y up
+    world = bvh_world_positions(data) * metres_per_unit  # (F, N, 3) metres at the file's size, Y up
     world = world[..., [2, 0, 1]]  # Y up (X left, Z forward) -> z up (x forward, y left)
-    # Floor: the 5th percentile of each frame's lowest point (toes and end sites included).
-    floor = float(np.percentile(world[..., 2].min(axis=1), 5.0))
-    world[..., 2] -= floor
     P = world[:, [mapping[name] for name in HANIM_JOINTS]]
+    natural_height, floor = _stature_and_floor(P)
+    factor = 1.0 if height_m is None else height_m / natural_height
+    P[..., 2] -= floor
+    P *= factor  # about the floor: the subject stays standing on it
     # sacroiliac: the middle of the hips when the file's pelvis joint is also the root.
     hips = 0.5 * (P[:, HANIM_JOINTS.index("l_hip")] + P[:, HANIM_JOINTS.index("r_hip")])
     if mapping["sacroiliac"] == mapping["humanoid_root"]:
@@ -347,5 +367,4 @@ def bvh_motion(path: str | Path, height_m: float | None = None, scale: float | N
         root_xy = P[:, HANIM_JOINTS.index("humanoid_root"), :2]
     centre = 0.5 * (root_xy.min(axis=0) + root_xy.max(axis=0))
     P[:, :, :2] -= centre
-    height = natural_height if height_m is None else height_m
-    return SampledMotion(samples=P, fps=rate, name=f"bvh:{data.path.name}", height_m=float(height))
+    return SampledMotion(samples=P, fps=rate, name=f"bvh:{data.path.name}", height_m=float(subject_height))

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["face_seen", "mirror_limbs", "turn_around"]
+__all__ = ["FACE_TOP_HEAD_LENGTHS", "face_seen", "mirror_limbs", "turn_around"]
 
 _HALF_TURN_Z = np.diag([-1.0, -1.0, 1.0, 1.0])  # 180 degrees about the limb frame's z axis
 
@@ -34,6 +34,13 @@ def turn_around(limb2fixed: np.ndarray, mirror: np.ndarray) -> np.ndarray:
     return limb2fixed[mirror] @ _HALF_TURN_Z
 
 
+# A face's skin reaches up to the hairline, well above the face point (simulated heads: 11 cm above it;
+# a real forehead's hairline lies 10-14 cm over the ear lobes); seen past a head turned away, the skin is the
+# nape below the hair, whose top lies under the face point (simulated: 7 cm under it). Skin whose top edge
+# is not at least this share of the head limb's length above the face point is no face.
+FACE_TOP_HEAD_LENGTHS = 0.2
+
+
 def face_seen(
     face_xyz: np.ndarray,
     origins: np.ndarray,
@@ -42,11 +49,19 @@ def face_seen(
     ranges: np.ndarray | None,
     gate_m: float,
     range_tolerance_m: float,
+    head_up: np.ndarray | None = None,
+    head_length_m: float = 0.0,
+    tops: np.ndarray | None = None,
 ) -> np.ndarray | None:
     """The origin (3,) of a face or skin ray passing within `gate_m` of the face point `face_xyz` (3,),
     or None. A skin blob where the head is means the face is what the camera sees there (the back of a
     head shows hair); where the blob's range was measured it must agree with the point's. `origins`,
-    `dirs` (M, 3), `ranges` (M,) NaN where unknown."""
+    `dirs` (M, 3), `ranges` (M,) NaN where unknown.
+
+    With the head's axis `head_up` (3,, unit), `head_length_m` and `tops` (M, 3), the directions through
+    the blobs' top edges, the top edge (at the blob's measured range, else at the face point's distance)
+    must lie `FACE_TOP_HEAD_LENGTHS` head lengths above the face point along that axis: a nape seen past
+    a head turned away is skin too, below the hair."""
     rows = np.array([f in ("skin", "face") for f in features], dtype=bool)
     if not rows.any():
         return None
@@ -55,9 +70,14 @@ def face_seen(
     along = np.einsum("mk,mk->m", v, d)
     dist = np.linalg.norm(v - np.maximum(along, 0.0)[:, None] * d, axis=1)
     ok = (along > 0.0) & (dist <= gate_m)
-    if ranges is not None:
-        r = np.asarray(ranges, dtype=float).reshape(-1)[rows]
+    r = None if ranges is None else np.asarray(ranges, dtype=float).reshape(-1)[rows]
+    if r is not None:
         ok &= ~np.isfinite(r) | (np.abs(along - r) <= range_tolerance_m)
+    if head_up is not None and head_length_m > 0.0 and tops is not None and len(tops) == len(features):
+        depth = along if r is None else np.where(np.isfinite(r), r, along)
+        top = o + depth[:, None] * np.asarray(tops, dtype=float)[rows]  # (M', 3) the blobs' top edges
+        rise = (top - face_xyz[None, :]) @ np.asarray(head_up, dtype=float)
+        ok &= rise >= FACE_TOP_HEAD_LENGTHS * head_length_m
     if not ok.any():
         return None
     return o[int(np.argmin(np.where(ok, dist, np.inf)))]

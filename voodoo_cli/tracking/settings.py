@@ -113,6 +113,7 @@ class Heading:
     min_speed_mps: float
     min_cosine: float
     frames: int
+    face_frames: int = 0  # a face seen behind the model's back this many frames in a row turns it (0: off)
 
 
 @dataclass(frozen=True)

@@ -44,6 +44,9 @@ _HEADING_TIE = 0.03  # initialisation fits whose scores are within 3 % of the be
 # a periodic check (`init.recheck_s`) replaces the track only by a fresh start scoring this much better
 _RECHECK_MARGIN = 0.05
 _FACE_AWAY_COSINE = -0.34  # the model's front more than 110 degrees away from the camera that sees the face
+# ... while tracking: more than 135 degrees. A person walking across the view shows the face in profile, and
+# a model 20 degrees off a true 90 was turned 180 degrees by the 110-degree rule (walk-N 76 -> 137 mm).
+_FACE_AWAY_TRACKING_COSINE = -0.71
 _BOW_MARGIN = 0.1  # a bowed initialisation hypothesis must score this much (relative) better than upright ones
 _POSTURE_MARGIN = 0.05  # an arm posture hypothesis must score this much (relative) better than the arm down
 
@@ -84,6 +87,7 @@ class Tracker:
         self._viewpoint = np.array(cp.viewpoint_m) if cp.visible_side else None
         self._track_xyz: list[tuple[int, np.ndarray]] = []  # (stamp_ns, root position) of the recent frames
         self._backwards = 0  # frames in a row in which the person seemed to walk backwards
+        self._face_away = 0  # frames in a row in which the camera saw a face behind the model's back
         self._field: FieldOfView | None = None  # the depth sensor's field of view in the current frame
         # the track started on a person cut by the side of the view: initialise again, with the tracked
         # pose among the hypotheses, once the whole person is in view (`_initialise`)
@@ -187,6 +191,7 @@ class Tracker:
             # a jump or a re-found person is no walk: the heading check starts its window afresh
             self._track_xyz.clear()
             self._backwards = 0
+            self._face_away = 0
         elif not bad:
             self._recent_support = [*self._recent_support[-(_HISTORY - 1) :], support]
         if not bad:
@@ -196,6 +201,8 @@ class Tracker:
                 self._trusted_poses = poses
         if status == "tracking" and not rays_only:  # (a 2D-only track's root drifts: no heading from it)
             poses = self._check_heading(int(stamp_ns), poses)
+        if status == "tracking" and not initialising:
+            poses = self._check_face(poses, measurements)
         if status != "lost":
             self._history = [*self._history[-(_HISTORY - 1) :], (int(stamp_ns), poses)]
         self._poses = poses
@@ -396,7 +403,7 @@ class Tracker:
         self._provisional_scale = person.at_view_edge and rescale
         return poses
 
-    def _faces_away(self, poses: np.ndarray, measurements: Measurements) -> bool:
+    def _faces_away(self, poses: np.ndarray, measurements: Measurements, cosine: float = _FACE_AWAY_COSINE) -> bool:
         """The colour camera sees a face where the head of `poses` (L, 4, 4) is, but the model's front faces
         away from that camera (depth alone hardly tells front from back)."""
         gate = self.settings.init.face_gate_m
@@ -408,7 +415,9 @@ class Tracker:
         origin = face_seen(face_xyz, np.asarray(measurements.ray_origins_xyz, dtype=float).reshape(-1, 3),
                            np.asarray(measurements.ray_directions_xyz, dtype=float).reshape(-1, 3),
                            tuple(measurements.ray_features), measurements.ray_ranges_m, gate,
-                           float(measurements.range_tolerance_m))  # fmt: skip
+                           float(measurements.range_tolerance_m), head_up=T[:3, 2],
+                           head_length_m=self.body.limb(face.limb).length_m,
+                           tops=measurements.ray_top_directions_xyz)  # fmt: skip
         if origin is None:
             return False
         up = self.up_fixed
@@ -416,7 +425,7 @@ class Tracker:
         to_camera -= (to_camera @ up) * up
         fwd = self._forward(poses)
         # a face seen in profile is skin-coloured too: only a model clearly facing away is turned around
-        return bool(fwd @ to_camera < _FACE_AWAY_COSINE * max(np.linalg.norm(to_camera), 1e-9))
+        return bool(fwd @ to_camera < cosine * max(np.linalg.norm(to_camera), 1e-9))
 
     def _arm_postures(self, poses, score, points, weights, measurements, cluster, view, margin=_POSTURE_MARGIN):
         """Each side's arm started from every posture of `ARM_POSTURES` (the other side as fitted so far),
@@ -510,6 +519,26 @@ class Tracker:
         self._backwards = 0
         self._track_xyz.clear()
         # the previous frames too, or the prediction would extrapolate the half turn
+        self._history = [(t, turn_around(p, self._mirror)) for t, p in self._history]
+        return turn_around(poses, self._mirror)
+
+    def _check_face(self, poses: np.ndarray, measurements: Measurements) -> np.ndarray:
+        """Turn the model's front to the camera when the camera has seen a face where the model's head is
+        but behind its back (`_faces_away`, the front more than 135 degrees away from the camera) in
+        `heading.face_frames` frames in a row: depth alone hardly
+        tells front from back, and a model turned the wrong way in a crouch or a turn stays so (its fit to
+        the depth is as good) until something that is not depth says otherwise. Relabelled like
+        `_check_heading`: the surfaces stay where they are."""
+        n = self.settings.heading.face_frames
+        if n <= 0:
+            return poses
+        away = self._faces_away(poses, measurements, _FACE_AWAY_TRACKING_COSINE)
+        self._face_away = self._face_away + 1 if away else 0
+        if self._face_away < n:
+            return poses
+        self._face_away = 0
+        self._track_xyz.clear()  # the walking-direction check starts afresh with the new front
+        self._backwards = 0
         self._history = [(t, turn_around(p, self._mirror)) for t, p in self._history]
         return turn_around(poses, self._mirror)
 
