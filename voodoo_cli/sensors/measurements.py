@@ -164,7 +164,9 @@ def build_measurements(
                 skin_settings = dataclasses.replace(skin_settings, depth_gate=lenient)
             blobs = detect_skin_blobs(color.image_rgb, skin_settings, depth_m)
             if blobs:
-                uv = np.array([b.centroid_uv for b in blobs])
+                # each blob's centroid, then the middle of its top edge (pixel centres: the top row's is y + 0)
+                tops = [(b.centroid_uv[0], float(b.bbox_xywh[1])) for b in blobs]
+                uv = np.array([b.centroid_uv for b in blobs] + tops)
                 # A calibration for another resolution than the image (binning, a resized stream):
                 # pixel centres scale as (u + 0.5) * factor - 0.5.
                 img_h, img_w = color.image_rgb.shape[:2]
@@ -173,14 +175,9 @@ def build_measurements(
                 ):
                     factor = np.array([color.intrinsics.width / img_w, color.intrinsics.height / img_h])
                     uv = (uv + 0.5) * factor - 0.5
-                # the middle of each blob's top edge (pixel centres: the top row's centre is y + 0)
-                top_uv = np.array([(b.centroid_uv[0], float(b.bbox_xywh[1])) for b in blobs])
-                if color.intrinsics.width > 0 and color.intrinsics.height > 0 and (
-                    (color.intrinsics.width, color.intrinsics.height) != (img_w, img_h)
-                ):
-                    top_uv = (top_uv + 0.5) * factor - 0.5
                 o, d = pixels_to_rays(uv, color.intrinsics, color.camera2fixed)
-                ray_top.append(pixels_to_rays(top_uv, color.intrinsics, color.camera2fixed)[1])
+                o, d, top = o[: len(blobs)], d[: len(blobs)], d[len(blobs) :]
+                ray_top.append(top)
                 ray_o.append(o)
                 ray_d.append(d)
                 ray_w.append(np.full(len(blobs), np.nan))

@@ -516,9 +516,14 @@ class Tracker:
         self._backwards = self._backwards + 1 if backwards else 0
         if self._backwards < h.frames:
             return poses
+        return self._turn_track(poses)
+
+    def _turn_track(self, poses: np.ndarray) -> np.ndarray:
+        """`poses` (L, 4, 4) turned around (`heading.turn_around`), with the prediction history relabelled
+        too (else the prediction would extrapolate the half turn) and the walking-direction check started
+        afresh with the new front."""
         self._backwards = 0
         self._track_xyz.clear()
-        # the previous frames too, or the prediction would extrapolate the half turn
         self._history = [(t, turn_around(p, self._mirror)) for t, p in self._history]
         return turn_around(poses, self._mirror)
 
@@ -537,10 +542,7 @@ class Tracker:
         if self._face_away < n:
             return poses
         self._face_away = 0
-        self._track_xyz.clear()  # the walking-direction check starts afresh with the new front
-        self._backwards = 0
-        self._history = [(t, turn_around(p, self._mirror)) for t, p in self._history]
-        return turn_around(poses, self._mirror)
+        return self._turn_track(poses)
 
     def _with_arms_of(self, poses: np.ndarray, donor: np.ndarray) -> np.ndarray:
         """`poses` (L, 4, 4) with the arm limbs of `donor` (L, 4, 4), carried by the torso (the same pose
