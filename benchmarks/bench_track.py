@@ -3,10 +3,13 @@
     python benchmarks/bench_track.py                      # sample_logs/*.mcap
     python benchmarks/bench_track.py my.mcap --repeat 3   # other logs; best of 3 runs
 
-Every log is tracked twice in the same process: the baseline (ToF only, `--sensors tof`) and all
-sensors (the default). The figures are ratios against the baseline of the same run, so they compare
-across machines; absolute frames per second are printed too. Per-stage figures are medians over the
-frames of the timing CSV the run wrote (milliseconds per frame), and per ICP step from the steps CSV.
+Every log is tracked three times in the same process: the baseline (ToF only, `--sensors tof`), all
+sensors without the limb search (`--set tracker.search.min_unexplained=0`) and all sensors (the
+default). The figures are ratios against the baseline of the same run, so they compare across
+machines; absolute frames per second are printed too. Per-stage figures are medians over the frames of
+the timing CSV the run wrote (milliseconds per frame), and per ICP step from the steps CSV. The limb
+search fits postures in few frames: its mean per frame, the median (the check every frame makes) and the
+share of frames it searched in are printed too.
 """
 
 from __future__ import annotations
@@ -21,8 +24,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 VARIANTS = {
     "tof only (baseline)": {"sensors": frozenset({"tof"})},
+    "all, no limb search": {"overrides": (("tracker.search.min_unexplained", "0"),)},
     "all sensors": {},
 }
+_SEARCHED_S = 0.005  # a frame whose limb search took longer fitted postures (the check alone: under 1 ms)
 
 
 def _median(values) -> float:
@@ -74,6 +79,14 @@ def main(argv: list[str] | None = None) -> int:
                 medians = [1e3 * _median(r[c] for r in frames) for c in stage_cols]
                 print(f"{log.stem:<16} {name:<20} {report.frames:>6} {report.fps:>7.1f} {ratio:>6.2f} "
                       f"{report.mean_icp_steps:>5.2f} " + " ".join(f"{m:>9.3f}" for m in medians))
+                search = [r["s_limb_search"] for r in frames]
+                if search and any(search):
+                    # every frame counts the unexplained points (the median); a search fits postures (> 5 ms)
+                    ran = sum(1 for v in search if v > _SEARCHED_S) / len(search)
+                    total_ms = 1e3 * statistics.fmean(r["s_total"] for r in frames)
+                    print(f"{'':<16} {'  limb search':<20} mean {1e3 * statistics.fmean(search):.1f} ms per frame "
+                          f"(check {1e3 * _median(search):.2f} ms), searched in {100 * ran:.0f} % of the frames; "
+                          f"mean total {total_ms:.1f} ms")
                 if steps:
                     per_step = {c: 1e6 * _median(r[f"s_{c}"] for r in steps) for c in STEP_STAGES}
                     n = _median(r["n_measurements"] for r in steps)

@@ -18,7 +18,7 @@ from voodoo_cli.errors import InputError
 TIMING_COLUMNS = (
     "frame,t_ns,status,n_tof,n_laser,n_camera_features,n_after_body_box,n_after_limb_boxes,n_after_downsampling,"
     "n_correspondences,icp_steps,residual_m,s_measurements,s_body_box,s_limb_boxes,s_downsampling,s_closest_point,"
-    "s_rays,s_joints,s_fit,s_total"
+    "s_rays,s_joints,s_fit,s_limb_search,s_total"
 ).split(",")
 STEPS_COLUMNS = (
     "frame,step,n_measurements,n_measured_correspondences,n_artificial_correspondences,error_m,s_closest_point,"
@@ -28,7 +28,8 @@ STEPS_COLUMNS = (
 SLOPE_S = 2.5e-6  # seconds per measurement per ICP step
 INTERCEPT_S = 1.5e-3
 SHARES = {"s_closest_point": 0.6, "s_rays": 0.05, "s_joints": 0.15, "s_fit": 0.2}
-FIXED = {"s_measurements": 0.004, "s_body_box": 0.001, "s_limb_boxes": 0.002, "s_downsampling": 0.0005}
+FIXED = {"s_measurements": 0.004, "s_body_box": 0.001, "s_limb_boxes": 0.002, "s_downsampling": 0.0005,
+         "s_limb_search": 0.0}
 
 
 def make_reports(folder: Path, name: str = "wave", frames: int = 120, seed: int = 0, noise_s: float = 0.0,
@@ -180,6 +181,18 @@ def test_command_line(tmp_path):
     )  # fmt: skip
     assert bad.returncode == 3
     assert bad.stderr.count("\n") == 1 and "missing.timing.csv" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_a_timing_report_from_before_the_limb_search_column_is_read(tmp_path):
+    """voodoo 0.1.0 wrote no s_limb_search: such a file is read, the column 0 (there was no search)."""
+    from voodoo_cli.outputs.timing import read_table_records, read_timing_csv
+
+    timing, _ = make_reports(tmp_path / "in", frames=5)
+    pd.read_csv(timing).drop(columns=["s_limb_search"]).to_csv(timing, index=False)
+    frame = read_timing_csv(timing)
+    assert list(frame.columns) == TIMING_COLUMNS and (frame["s_limb_search"] == 0.0).all()
+    assert [r["s_limb_search"] for r in read_table_records(timing, "timing")] == [0.0] * 5
+    assert run_bench([tmp_path / "in"], tmp_path / "out", plots=False).overall.frames == 5
 
 
 def test_reports_written_by_the_project_writer(tmp_path):

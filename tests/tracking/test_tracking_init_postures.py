@@ -12,7 +12,6 @@ from tracking_synth import CAMERA_XYZ, facing_camera, joint_errors, measurements
 
 from voodoo_cli.model import load_body_model
 from voodoo_cli.tracking import Tracker, load_settings
-from voodoo_cli.tracking.arm_postures import ARM_POSTURES, arm_sides, pose_arm
 from voodoo_cli.tracking.heading import face_seen, mirror_limbs, turn_around
 
 
@@ -146,26 +145,6 @@ def test_the_first_frame_faces_the_camera_when_the_face_is_seen(human, yaw_deg):
 
 
 # --- arm postures ----------------------------------------------------------------------------------------
-
-
-def test_pose_arm_places_the_arm_along_the_posture_from_the_shoulder(human):
-    rest = _stack(human, pose_body(human, facing_camera(2.5)))
-    assert set(arm_sides(human)) == {"l", "r"}
-    down = pose_arm(human, rest, "l", "down")
-    np.testing.assert_allclose(down, rest, atol=1e-9)
-    idx = human.limb_index()
-    body_R = facing_camera(2.5)[:3, :3]
-    for side, sign in (("l", 1.0), ("r", -1.0)):
-        for name, (u, f) in ARM_POSTURES.items():
-            posed = pose_arm(human, rest, side, name)
-            up, low = posed[idx[f"{side}_upper_arm"]], posed[idx[f"{side}_lower_arm"]]
-            mirror = np.array([1.0, sign, 1.0])
-            np.testing.assert_allclose(up[:3, 2], body_R @ (u * mirror), atol=1e-9)
-            np.testing.assert_allclose(low[:3, 2], body_R @ (f * mirror), atol=1e-9)
-            np.testing.assert_allclose(up[:3, 3], rest[idx[f"{side}_upper_arm"], :3, 3])  # about the shoulder
-            np.testing.assert_allclose(low[:3, 3], up[:3, 3] + human.limb(f"{side}_upper_arm").length_m * up[:3, 2])
-            other = "r" if side == "l" else "l"
-            np.testing.assert_allclose(posed[idx[f"{other}_lower_arm"]], rest[idx[f"{other}_lower_arm"]])
 
 
 def _wrist_errors(body, truth, settings):

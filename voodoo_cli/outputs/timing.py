@@ -62,6 +62,10 @@ STEPS_COLUMNS: tuple[str, ...] = (
     "s_step",
 )
 
+# timing.csv columns added after the first release, with the value an older file's rows get (0.1.0 wrote
+# no s_limb_search: there was no limb search)
+_ADDED_COLUMNS: dict[str, Any] = {"s_limb_search": 0.0}
+
 # Which schema definition describes which file.
 _KIND_DEF = {"timing": ("timing_row", TIMING_COLUMNS), "steps": ("steps_row", STEPS_COLUMNS)}
 
@@ -195,6 +199,16 @@ def _column_types(kind: str) -> dict[str, str]:
     return out
 
 
+def _columns_of(kind: str, header: list[str]) -> tuple[tuple[str, ...], dict[str, Any]]:
+    """The columns a file with this header must have, and the added columns it may lack with their values:
+    a timing.csv written before `_ADDED_COLUMNS` existed is read, those columns filled in."""
+    _, columns = _KIND_DEF[kind]
+    older = tuple(c for c in columns if c not in _ADDED_COLUMNS)
+    if kind == "timing" and tuple(header) == older:
+        return older, _ADDED_COLUMNS
+    return columns, {}
+
+
 def _check_header(path: Path, header: list[str], columns: tuple[str, ...]) -> None:
     if tuple(header) != columns:
         missing = [c for c in columns if c not in header]
@@ -228,6 +242,7 @@ def read_table_records(path: str | os.PathLike[str], kind: str) -> list[dict[str
         header = next(reader, None)
         if header is None:
             raise InputError(f"is empty; expected a {kind} CSV with columns {','.join(columns)}", path=path)
+        columns, filled = _columns_of(kind, header)
         _check_header(path, header, columns)
         for number, cells in enumerate(reader, start=2):
             if len(cells) != len(columns):
@@ -240,6 +255,7 @@ def read_table_records(path: str | os.PathLike[str], kind: str) -> list[dict[str
                     raise InputError(
                         f"line {number}, column {name}: {cell!r} is not of type {types[name]}", path=path
                     ) from None
+            record.update(filled)
             errors = schema_errors(record, "timing", definition)
             if errors:
                 raise InputError(f"line {number} does not match timing.schema.json {errors[0]}", path=path)
@@ -271,13 +287,17 @@ def _read_frame(path: str | os.PathLike[str], kind: str):
         raise InputError(f"cannot read: {exc.strerror or exc}", path=path) from exc
     if header is None:
         raise InputError(f"is empty; expected a {kind} CSV with columns {','.join(columns)}", path=path)
-    _check_header(path, header, columns)
+    present, filled = _columns_of(kind, header)
+    _check_header(path, header, present)
     types = _column_types(kind)
     dtypes = {name: {"integer": "int64", "number": "float64", "string": "string"}[t] for name, t in types.items()}
     try:
-        return pd.read_csv(path, dtype=dtypes)
+        frame = pd.read_csv(path, dtype={n: t for n, t in dtypes.items() if n in present})
     except (ValueError, pd.errors.ParserError) as exc:
         raise InputError(f"not a {kind} CSV ({exc})", path=path) from None
+    for name, value in filled.items():
+        frame[name] = value
+    return frame[list(columns)]
 
 
 def read_timing_csv(path: str | os.PathLike[str]):

@@ -142,6 +142,14 @@ class Init:
 
 
 @dataclass(frozen=True)
+class Search:
+    min_unexplained: int  # unexplained points within a chain's reach that start a search of it (0: off)
+    steps: int  # ICP steps per posture hypothesis
+    margin: float  # the best hypothesis must score this much (relative) better than the tracked fit
+    candidates: int = 0  # postures fitted per chain: those scoring best as they stand (0: every posture)
+
+
+@dataclass(frozen=True)
 class TrackerSettings:
     """All tracker parameters, grouped by loop stage (see the schema's descriptions)."""
 
@@ -156,6 +164,7 @@ class TrackerSettings:
     loss: Loss
     init: Init
     heading: Heading
+    search: Search
 
     def to_json(self) -> dict[str, Any]:
         """The settings file format (as written into every pose-sequence header)."""

@@ -17,7 +17,6 @@ import numpy as np
 from voodoo_cli.model.body import BodyModel
 from voodoo_cli.model.transforms import invert
 from voodoo_cli.sensors.types import Measurements
-from voodoo_cli.tracking.arm_postures import ARM_POSTURES, arm_sides, pose_arm
 from voodoo_cli.tracking.boxes import PointGroups, body_box_mask, candidate_pairs, downsample, resolve_overlap
 from voodoo_cli.tracking.features import depth_only, sensor_limb_rows, without_rays
 from voodoo_cli.tracking.fit_quality import FieldOfView, ViewGrid, fit_score, surface_samples
@@ -32,6 +31,8 @@ from voodoo_cli.tracking.init import (
     horizontal_basis,
     place_body,
 )
+from voodoo_cli.tracking.limb_postures import ARM_POSTURES, CHAIN_POSTURES, arm_sides, chains, pose_arm, pose_chain
+from voodoo_cli.tracking.limb_search import chains_to_search, unexplained_points
 from voodoo_cli.tracking.loss import LossMonitor, frame_is_bad
 from voodoo_cli.tracking.predict import predict
 from voodoo_cli.tracking.settings import TrackerSettings
@@ -49,6 +50,7 @@ _FACE_AWAY_COSINE = -0.34  # the model's front more than 110 degrees away from t
 _FACE_AWAY_TRACKING_COSINE = -0.71
 _BOW_MARGIN = 0.1  # a bowed initialisation hypothesis must score this much (relative) better than upright ones
 _POSTURE_MARGIN = 0.05  # an arm posture hypothesis must score this much (relative) better than the arm down
+_SEARCH_CLUSTER_POINTS = 600  # the person's points a limb search scores with (as many as the initialisation's)
 
 
 
@@ -97,6 +99,8 @@ class Tracker:
         self._recent_support: list[float] = []  # support of the last good tracked frames (`_support_collapsed`)
         self._checked_ns: int | None = None  # when the track was last checked against a fresh start (`recheck_s`)
         self._good_ns: int | None = None  # stamp of the last frame that fitted (not bad)
+        self.searched = 0  # limb chains searched again while tracking (`_search_limbs`), and those replaced
+        self.replaced = 0
 
     def _set_body(self, body: BodyModel) -> None:
         self.body = body
@@ -106,6 +110,8 @@ class Tracker:
         self._samples = surface_samples(self.tables.params)
         self._limb_of = body.limb_index()
         self._feature_of = {n: i for i, n in enumerate(self.tables.features.names)}
+        self._chains = {(kind, side): limbs for kind in CHAIN_POSTURES for side, limbs in chains(body, kind).items()}
+        self._chain_reach = {k: body.limbs[u].length_m + body.limbs[lo].length_m for k, (u, lo) in self._chains.items()}
 
     # --- one frame ----------------------------------------------------------------------------
     def track(
@@ -186,6 +192,13 @@ class Tracker:
             status, bad = "lost", True
             self._lost = True
             self._history.clear()
+        t_search = self.clock()
+        if status == "tracking" and not initialising and not rays_only:
+            searched = self._search_limbs(poses, points, weights, measurements)
+            if searched is not poses:
+                poses = searched
+                support = self._support(points, poses)
+        s_search = self.clock() - t_search
         if status == "lost" or initialising:
             self._recent_support.clear()
             # a jump or a re-found person is no walk: the heading check starts its window afresh
@@ -207,6 +220,7 @@ class Tracker:
             self._history = [*self._history[-(_HISTORY - 1) :], (int(stamp_ns), poses)]
         self._poses = poses
         seconds.update(result.seconds)
+        seconds["limb_search"] = s_search
         seconds["total"] = self.clock() - t_start
         timing = FrameTiming(
             n_after_body_box=counts[0],
@@ -382,7 +396,13 @@ class Tracker:
             # the fresh start's arms hang down: keep the tracked arms on its trunk (the hand and face rays
             # placed them, where the depth of a thin arm alone hardly shows them; a waving arm dropped by
             # a recheck was not found again)
-            fitted[best] = self._with_arms_of(fitted[best], extra)  # (scored with its own arms: near enough)
+            # ... unless they explain the view clearly worse than its own: arms that the limb search fitted
+            # to a person the trunk was far from (a model sunk 35 cm) are no help to the fresh start
+            carried = self._with_arms_of(fitted[best], extra)
+            carried_score = fit_score(cluster, view, carried, self.tables.params, self._samples,
+                                      s.init.score_tau_m, self._field)  # fmt: skip
+            if carried_score.total_m <= scores[best].total_m * (1.0 + _POSTURE_MARGIN):
+                fitted[best], scores[best] = carried, carried_score
         # the face decides front / back only where nothing else does: a re-initialisation after a loss has
         # the last heading (and walking its direction), and the skin of a neck or an ear seen past a head
         # turned away lies where a face would (the walking jump of tests/accuracy/test_recovery.py)
@@ -449,6 +469,52 @@ class Tracker:
             best = min(fits, key=lambda f: f[1].total_m)
             poses, score = best if best[1].total_m < plain[1].total_m * (1.0 - margin) else plain
         return poses, score
+
+    def _search_limbs(self, poses: np.ndarray, points: np.ndarray, weights: np.ndarray,
+                      measurements: Measurements) -> np.ndarray:
+        """Find an arm or a leg that the frame's ICP left behind (`limb_search.py`): each chain with at
+        least `search.min_unexplained` unexplained points of the person within its reach is started from
+        every posture of its kind (`CHAIN_POSTURES`), each fitted by `search.steps` ICP steps and scored
+        like the initialisation's hypotheses (`fit_score`); the best replaces the fitted poses (L, 4, 4)
+        when it scores `search.margin` (relative) better. Points (3, N) and weights (N,) fixed frame."""
+        s = self.settings
+        ss = s.search
+        if ss.min_unexplained <= 0:
+            return poses
+        in_body = body_box_mask(points, poses, self.tables.params, s.body_box.enlargement_m)
+        if self._floor is not None:
+            in_body &= self.up_fixed @ points > self._floor + s.body_box.floor_margin_m
+        near = points[:, in_body]
+        stride = max(1, near.shape[1] // _SEARCH_CLUSTER_POINTS)
+        cluster = np.ascontiguousarray(near[:, ::stride])
+        tau = s.init.score_tau_m
+        keys = list(self._chains)
+        todo = chains_to_search(unexplained_points(cluster, poses, self.tables.params, tau), poses, self._chains,
+                                self._chain_reach, ss.min_unexplained, float(stride))  # fmt: skip
+        if not todo:
+            return poses
+        view = ViewGrid(points, horizontal_basis(self.up_fixed))
+        score = fit_score(cluster, view, poses, self.tables.params, self._samples, tau, self._field)
+        self.searched += len(todo)
+        for kind, side in (k for k in todo if k in keys):
+            best, best_score = poses, score
+            starts = [pose_chain(self.body, poses, kind, side, name) for name in CHAIN_POSTURES[kind]]
+            if 0 < ss.candidates < len(starts):
+                # only the postures that explain the view best as they stand are fitted (a fit costs
+                # `steps` ICP steps of the whole body, a score about a millisecond)
+                raw = [fit_score(cluster, view, p, self.tables.params, self._samples, tau, self._field).total_m
+                       for p in starts]  # fmt: skip
+                starts = [starts[i] for i in np.argsort(raw)[: ss.candidates]]
+            for start in starts:
+                frame = self._hypothesis_frame(points, weights, measurements, start)
+                fit = run_icp(start, frame, self.tables, s, ss.steps, self.clock).limb2fixed
+                fit_s = fit_score(cluster, view, fit, self.tables.params, self._samples, tau, self._field)
+                if fit_s.total_m < best_score.total_m:
+                    best, best_score = fit, fit_s
+            if best_score.total_m < score.total_m * (1.0 - ss.margin):
+                poses, score = best, best_score
+                self.replaced += 1
+        return poses
 
     def _forward(self, poses: np.ndarray) -> np.ndarray:
         """(3,) the root limb's forward axis, horizontal, unit."""

@@ -27,6 +27,7 @@ STAGES = (
     "rays",  # closest point on 2D feature rays (summed over ICP steps)
     "joints",  # elastic-band artificial correspondences (summed over ICP steps)
     "fit",  # weighted closed-form rigid fit per limb (summed over ICP steps)
+    "limb_search",  # after the ICP: limb chains that left points unexplained, re-fitted from postures
 )
 # Stages repeated in every ICP step: seconds of each are reported in steps.csv.
 STEP_STAGES = ("closest_point", "rays", "joints", "fit")

@@ -1,11 +1,13 @@
-"""Arm posture hypotheses for the initialisation (the rest model's arms hang down; a person's may not).
+"""Posture hypotheses for a limb chain (an arm, a leg): where a few ICP steps from the current pose do not reach.
 
 A few ICP steps from arms hanging down do not reach an arm held out or a hand on the hip: the arm's points
 lie outside its limb box and are taken by the torso, or the bands hold the arm by the side. So the
 initialisation also starts each side's arm from a handful of typical postures, fits each and keeps the
-best per side (`Tracker._initialise`). A posture is two directions in the body frame (x forward, y left,
-z up): the upper arm's (shoulder to elbow) and the lower arm's (elbow to hand), given for the left side;
-the right side is its mirror image (y negated).
+best per side (`Tracker._initialise`). While tracking, a leg lifted or an arm swung faster than the ICP
+follows (20 cm a frame at 15 Hz) is found again the same way (`limb_search.py`), from these postures and
+the leg postures. A posture is two directions in the body frame (x forward, y left, z up): the upper
+limb's (shoulder to elbow, hip to knee) and the lower limb's (elbow to hand, knee to ankle), given for the
+left side; the right side is its mirror image (y negated).
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import numpy as np
 
 from voodoo_cli.model.body import BodyModel
 
-__all__ = ["ARM_POSTURES", "arm_sides", "pose_arm"]
+__all__ = ["ARM_POSTURES", "CHAIN_POSTURES", "LEG_POSTURES", "arm_sides", "chains", "pose_arm", "pose_chain"]
 
 
 def _unit(*v: float) -> np.ndarray:
@@ -36,16 +38,36 @@ ARM_POSTURES: dict[str, tuple[np.ndarray, np.ndarray]] = {
 }
 
 
-def arm_sides(body: BodyModel) -> dict[str, tuple[int, int]]:
-    """Side ("l", "r") -> (upper arm, lower arm) limb indices, for the sides this body has (an upper arm
-    hanging from the root limb, a lower arm hanging from it)."""
+# the same for a leg (hip to knee, knee to ankle): the swing phases of walking, hopping and marching
+LEG_POSTURES: dict[str, tuple[np.ndarray, np.ndarray]] = {
+    "down": (_unit(0, 0, -1), _unit(0, 0, -1)),
+    "knee_up": (_unit(0.7, 0, -0.7), _unit(0, 0, -1)),  # thigh 45 degrees forward, shank down (a step)
+    "knee_high": (_unit(1, 0, -0.25), _unit(0.15, 0, -1)),  # thigh about level (marching, a high step)
+    "kick_forward": (_unit(0.55, 0, -0.83), _unit(0.55, 0, -0.83)),  # the straight leg forward (heel strike)
+    "leg_back": (_unit(-0.35, 0, -0.94), _unit(-0.35, 0, -0.94)),  # the straight leg behind (push off)
+    "heel_up": (_unit(-0.15, 0, -0.99), _unit(-0.85, 0, -0.53)),  # knee bent, the foot lifted behind
+    "sideways": (_unit(0, 0.5, -0.87), _unit(0, 0.5, -0.87)),  # abducted 30 degrees
+}
+CHAIN_POSTURES: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]] = {"arm": ARM_POSTURES, "leg": LEG_POSTURES}
+_CHAIN_LIMBS = {"arm": ("upper_arm", "lower_arm"), "leg": ("upper_leg", "lower_leg")}
+
+
+def chains(body: BodyModel, kind: str) -> dict[str, tuple[int, int]]:
+    """Side ("l", "r") -> (upper, lower) limb indices of the `kind` ("arm", "leg") chains this body has:
+    an upper limb hanging from the root limb, a lower limb hanging from it."""
     idx = body.limb_index()
+    upper, lower = _CHAIN_LIMBS[kind]
     out = {}
     for side in ("l", "r"):
-        up, low = f"{side}_upper_arm", f"{side}_lower_arm"
+        up, low = f"{side}_{upper}", f"{side}_{lower}"
         if up in idx and low in idx and body.limb(up).parent == body.root and body.limb(low).parent == up:
             out[side] = (idx[up], idx[low])
     return out
+
+
+def arm_sides(body: BodyModel) -> dict[str, tuple[int, int]]:
+    """`chains(body, "arm")`."""
+    return chains(body, "arm")
 
 
 def _descendants(body: BodyModel, limb: int) -> np.ndarray:
@@ -81,13 +103,19 @@ def _frame_along(z: np.ndarray, hinge: np.ndarray | None, rest_R: np.ndarray) ->
 
 
 def pose_arm(body: BodyModel, limb2fixed: np.ndarray, side: str, posture: str) -> np.ndarray:
-    """(L, 4, 4) `limb2fixed` with one side's arm (and anything hanging from it) moved to `posture`
-    (`ARM_POSTURES`) about its shoulder, in the frame of the root limb's body (its rest pose undone)."""
-    up_i, low_i = arm_sides(body)[side]
+    """`pose_chain` of one side's arm (`ARM_POSTURES`)."""
+    return pose_chain(body, limb2fixed, "arm", side, posture)
+
+
+def pose_chain(body: BodyModel, limb2fixed: np.ndarray, kind: str, side: str, posture: str) -> np.ndarray:
+    """(L, 4, 4) `limb2fixed` with one side's `kind` chain ("arm", "leg"; and anything hanging from it)
+    moved to `posture` (`CHAIN_POSTURES[kind]`) about its shoulder or hip, in the frame of the root limb's
+    body (its rest pose undone)."""
+    up_i, low_i = chains(body, kind)[side]
     rest = body.rest_limb2body()
     body2fixed = limb2fixed[body.limb_names.index(body.root)] @ np.linalg.inv(rest[body.root])
     Rb = body2fixed[:3, :3]
-    u, f = (d.copy() for d in ARM_POSTURES[posture])
+    u, f = (d.copy() for d in CHAIN_POSTURES[kind][posture])
     if side == "r":
         u[1], f[1] = -u[1], -f[1]
     u, f = Rb @ u, Rb @ f
@@ -107,7 +135,7 @@ def pose_arm(body: BodyModel, limb2fixed: np.ndarray, side: str, posture: str) -
     T_low[:3, :3] = _frame_along(f, hinge, Rb @ rest[body.limb_names[low_i]][:3, :3])
     T_low[:3, 3] = shoulder + body.limb(body.limb_names[up_i]).length_m * u
     below = _descendants(body, low_i)
-    # the upper arm alone, then the lower arm with whatever it carries (a held box), rigidly
+    # the upper limb alone, then the lower limb with whatever it carries (a held box), rigidly
     out[up_i] = T_up
     move = T_low @ np.linalg.inv(limb2fixed[low_i])
     out[below] = move[None] @ limb2fixed[below]

@@ -1,0 +1,136 @@
+"""Finding a limb again while tracking (`limb_search.py`, `Tracker._search_limbs`): a leg lifted or an arm
+raised between two frames, farther than the frame's ICP follows, is found from the chain postures.
+
+Synthetic views (`tracking_synth.render`: a depth camera at 1.2 m looking along +x) of the default human
+standing on a floor, 2.6 m in front of the camera."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from tracking_synth import CAMERA_XYZ, facing_camera, measurements, pose_body, render
+
+from voodoo_cli.model import load_body_model
+from voodoo_cli.tracking import Tracker, load_settings
+from voodoo_cli.tracking.boxes import body_box_mask
+from voodoo_cli.tracking.limb_postures import CHAIN_POSTURES, chains, pose_arm, pose_chain
+from voodoo_cli.tracking.limb_search import chains_to_search, unexplained_points
+
+KNEE_HIGH = {"l_hip": np.array([-1.4, 0.0, 0.0]), "l_knee": np.array([1.3, 0.0, 0.0])}  # thigh about level
+ARM_UP = {"r_shoulder": np.array([-1.5, 0.0, 0.0]), "r_elbow": np.array([-0.3, 0.0, 0.0])}  # out sideways
+
+
+@pytest.fixture(scope="module")
+def human():
+    return load_body_model()
+
+
+def _stack(body, poses):
+    return np.stack([poses[n] for n in body.limb_names])
+
+
+def _directions(points):
+    """(N, 2) integer cells of half a degree, azimuth and elevation seen from the camera."""
+    d = points - CAMERA_XYZ
+    az = np.arctan2(d[:, 1], d[:, 0])
+    el = np.arctan2(d[:, 2], np.hypot(d[:, 0], d[:, 1]))
+    return np.floor(np.degrees(np.column_stack([az, el])) * 2.0).astype(int)
+
+
+def _scene(body, truth, seed=3):
+    """(N, 3) the person rendered, on a floor, before a wall 4.5 m from the camera (hidden behind the
+    person: a model limb where the person is not has the wall behind it, as in a room)."""
+    gx, gy = np.meshgrid(np.arange(1.0, 4.5, 0.05), np.arange(-2.0, 2.0, 0.05))
+    floor = np.column_stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)])
+    wy, wz = np.meshgrid(np.arange(-2.0, 2.0, 0.02), np.arange(0.0, 2.4, 0.02))
+    wall = np.column_stack([np.full(wy.size, 4.5), wy.ravel(), wz.ravel()])
+    person = render(body, truth, noise_m=0.005, rng=np.random.default_rng(seed))
+    hidden = {tuple(c) for c in _directions(person)}
+    wall = wall[[tuple(c) not in hidden for c in _directions(wall)]]
+    return np.concatenate([person, floor, wall])
+
+
+@pytest.mark.parametrize(
+    ("kind", "upper", "lower"), [("arm", "upper_arm", "lower_arm"), ("leg", "upper_leg", "lower_leg")]
+)
+def test_pose_chain_places_the_chain_along_the_posture_from_its_top_joint(human, kind, upper, lower):
+    """Every posture of `CHAIN_POSTURES`: the upper limb from the shoulder or hip along the posture's first
+    direction, the lower limb from the upper limb's end along the second (mirrored for the right side);
+    nothing else moves."""
+    rest = _stack(human, pose_body(human, facing_camera(2.5)))
+    assert set(chains(human, kind)) == {"l", "r"}
+    np.testing.assert_allclose(pose_chain(human, rest, kind, "l", "down"), rest, atol=1e-9)
+    idx = human.limb_index()
+    body_R = facing_camera(2.5)[:3, :3]
+    for side, sign in (("l", 1.0), ("r", -1.0)):
+        for name, (u, f) in CHAIN_POSTURES[kind].items():
+            posed = pose_chain(human, rest, kind, side, name)
+            up, low = posed[idx[f"{side}_{upper}"]], posed[idx[f"{side}_{lower}"]]
+            mirror = np.array([1.0, sign, 1.0])
+            np.testing.assert_allclose(up[:3, 2], body_R @ (u * mirror), atol=1e-9)
+            np.testing.assert_allclose(low[:3, 2], body_R @ (f * mirror), atol=1e-9)
+            np.testing.assert_allclose(up[:3, 3], rest[idx[f"{side}_{upper}"], :3, 3])
+            np.testing.assert_allclose(low[:3, 3], up[:3, 3] + human.limb(f"{side}_{upper}").length_m * up[:3, 2])
+            moved = {idx[f"{side}_{upper}"], idx[f"{side}_{lower}"]}
+            for other in set(range(len(human.limb_names))) - moved:
+                np.testing.assert_allclose(posed[other], rest[other])
+    if kind == "arm":  # the initialisation's arm postures are the arm chain's
+        np.testing.assert_allclose(pose_arm(human, rest, "l", "waving"), pose_chain(human, rest, "arm", "l", "waving"))
+
+
+def test_unexplained_points_are_counted_for_the_chain_within_reach(human):
+    """The person lifted the left knee; the model's leg still hangs: the points of the lifted leg are
+    unexplained, and the left leg is the chain with most of them. The true pose explains everything."""
+    standing = pose_body(human, facing_camera(2.6))
+    lifted = pose_body(human, facing_camera(2.6), KNEE_HIGH)
+    points = render(human, lifted, noise_m=0.003, rng=np.random.default_rng(1)).T
+    params = human.params()
+    chain_limbs = {("leg", s): c for s, c in chains(human, "leg").items()}
+    chain_limbs |= {("arm", s): c for s, c in chains(human, "arm").items()}
+    reach = {k: human.limbs[u].length_m + human.limbs[lo].length_m for k, (u, lo) in chain_limbs.items()}
+    for poses, expect_first in ((standing, ("leg", "l")), (lifted, None)):
+        P = _stack(human, poses)
+        cluster = points[:, body_box_mask(points, P, params, 0.3)]
+        found = chains_to_search(unexplained_points(cluster, P, params, 0.1), P, chain_limbs, reach, 40)
+        if expect_first is None:
+            assert found == []
+        else:
+            assert found[0] == expect_first
+
+
+def _knee_errors(body, second, overrides=None, part="l_knee"):
+    """Error (m) of `part` in the frame (66 ms) after one of the person standing, the second frame posed
+    by `second` (joint rotations), tracked with the settings `overrides`."""
+    tracker = Tracker(body, load_settings(overrides=overrides))
+    first = pose_body(body, facing_camera(2.6))
+    assert tracker.track(0, measurements(_scene(body, first))).status == "tracking"
+    truth = pose_body(body, facing_camera(2.6), second)
+    r = tracker.track(66_000_000, measurements(_scene(body, truth, seed=4)))
+    assert r.status == "tracking"
+    return float(np.linalg.norm(r.joints_xyz[part] - body.joints_xyz(truth)[part])), tracker
+
+
+def test_a_knee_lifted_between_two_frames_is_found_again(human):
+    """The thigh rose to level in one frame (the knee 45 cm forward): the frame's ICP leaves the model leg
+    hanging; the leg search finds it (knee within 6 cm). Without it, the knee is more than 20 cm off."""
+    with_search, tracker = _knee_errors(human, KNEE_HIGH)
+    assert tracker.replaced >= 1
+    without, _ = _knee_errors(human, KNEE_HIGH, {"search.min_unexplained": 0})
+    assert with_search < 0.06, with_search
+    assert without > 0.2, without
+
+
+def test_an_arm_raised_between_two_frames_is_found_again(human):
+    wrist_with, _ = _knee_errors(human, ARM_UP, part="r_radiocarpal")
+    wrist_without, _ = _knee_errors(human, ARM_UP, {"search.min_unexplained": 0}, part="r_radiocarpal")
+    assert wrist_with < 0.06, wrist_with
+    assert wrist_without > 0.2, wrist_without
+
+
+def test_a_person_standing_still_starts_no_search(human):
+    """Nothing unexplained: no chain is searched (the search costs time only where the fit left points)."""
+    tracker = Tracker(human, load_settings())
+    standing = pose_body(human, facing_camera(2.6))
+    for k in range(3):
+        assert tracker.track(k * 66_000_000, measurements(_scene(human, standing, seed=k))).status == "tracking"
+    assert tracker.searched == 0
