@@ -134,3 +134,20 @@ def test_a_person_standing_still_starts_no_search(human):
     for k in range(3):
         assert tracker.track(k * 66_000_000, measurements(_scene(human, standing, seed=k))).status == "tracking"
     assert tracker.searched == 0
+
+
+def _root_error_after_a_glide(body, overrides=None, glide_m=0.3):
+    """Root error (m) in the frame after the initialisation, the person 66 ms later `glide_m` to the side
+    (a person sliding back into the view: no velocity to predict yet)."""
+    tracker = Tracker(body, load_settings(overrides=overrides))
+    assert tracker.track(0, measurements(_scene(body, pose_body(body, facing_camera(2.6))))).status == "tracking"
+    truth = pose_body(body, facing_camera(2.6, lateral_m=glide_m))
+    r = tracker.track(66_000_000, measurements(_scene(body, truth, seed=4)))
+    return float(np.linalg.norm(r.limb2fixed["torso"][:3, 3] - truth["torso"][:3, 3]))
+
+
+def test_a_person_beside_the_model_right_after_the_initialisation_is_followed(human):
+    """30 cm to the side in one frame, beyond the closest-point distance (15 cm): the whole body shifted
+    toward the unexplained points is tried and fits; without the search the model stays behind."""
+    assert _root_error_after_a_glide(human) < 0.04
+    assert _root_error_after_a_glide(human, {"search.min_unexplained": 0}) > 0.1

@@ -7,7 +7,10 @@ and the model leg stays down until the person's leg comes back to it. What such 
 visible: points of the person's cluster that no limb surface explains, within reach of the chain that
 lost them. `chains_to_search` counts those per chain; the tracker then starts that chain from the
 postures of `limb_postures.py`, fits each for a few ICP steps and keeps the one that explains the view
-best (`Tracker._search_limbs`, scored like the initialisation's hypotheses).
+best (`Tracker._search_limbs`, scored like the initialisation's hypotheses). Right after a
+(re)initialisation, when there is no velocity to predict from, many unexplained points may also mean the
+whole person moved farther than the closest-point distance: the tracker then also tries the whole body
+moved toward them.
 """
 
 from __future__ import annotations

@@ -50,6 +50,8 @@ _FACE_AWAY_COSINE = -0.34  # the model's front more than 110 degrees away from t
 _FACE_AWAY_TRACKING_COSINE = -0.71
 _BOW_MARGIN = 0.1  # a bowed initialisation hypothesis must score this much (relative) better than upright ones
 _POSTURE_MARGIN = 0.05  # an arm posture hypothesis must score this much (relative) better than the arm down
+_SHIFT_FACTOR = 3  # this many times search.min_unexplained unexplained points: the whole body is tried shifted
+_MAX_SHIFT_M = 0.4  # ... toward them by at most this much (a person gliding 5 m/s: 0.4 m a frame at 15 Hz)
 _SEARCH_CLUSTER_POINTS = 600  # the person's points a limb search scores with (as many as the initialisation's)
 
 
@@ -475,8 +477,10 @@ class Tracker:
         """Find an arm or a leg that the frame's ICP left behind (`limb_search.py`): each chain with at
         least `search.min_unexplained` unexplained points of the person within its reach is started from
         every posture of its kind (`CHAIN_POSTURES`), each fitted by `search.steps` ICP steps and scored
-        like the initialisation's hypotheses (`fit_score`); the best replaces the fitted poses (L, 4, 4)
-        when it scores `search.margin` (relative) better. Points (3, N) and weights (N,) fixed frame."""
+        like the initialisation's hypotheses (`fit_score`; only the `search.candidates` best as they stand
+        are fitted); the best replaces the fitted poses (L, 4, 4) when it scores `search.margin` (relative)
+        better. In the first frame after a (re)initialisation, with `_SHIFT_FACTOR` times as many unexplained
+        points, the whole body is also tried moved toward them. Points (3, N) and weights (N,) fixed frame."""
         s = self.settings
         ss = s.search
         if ss.min_unexplained <= 0:
@@ -488,15 +492,29 @@ class Tracker:
         stride = max(1, near.shape[1] // _SEARCH_CLUSTER_POINTS)
         cluster = np.ascontiguousarray(near[:, ::stride])
         tau = s.init.score_tau_m
-        keys = list(self._chains)
-        todo = chains_to_search(unexplained_points(cluster, poses, self.tables.params, tau), poses, self._chains,
-                                self._chain_reach, ss.min_unexplained, float(stride))  # fmt: skip
+        unexplained = unexplained_points(cluster, poses, self.tables.params, tau)
+        todo = chains_to_search(unexplained, poses, self._chains, self._chain_reach, ss.min_unexplained,
+                                float(stride))  # fmt: skip
         if not todo:
             return poses
         view = ViewGrid(points, horizontal_basis(self.up_fixed))
         score = fit_score(cluster, view, poses, self.tables.params, self._samples, tau, self._field)
         self.searched += len(todo)
-        for kind, side in (k for k in todo if k in keys):
+
+        def fitted(start: np.ndarray):
+            frame = self._hypothesis_frame(points, weights, measurements, start)
+            fit = run_icp(start, frame, self.tables, s, ss.steps, self.clock).limb2fixed
+            return fit, fit_score(cluster, view, fit, self.tables.params, self._samples, tau, self._field)
+
+        if len(self._history) < 2 and unexplained.shape[1] * stride >= ss.min_unexplained * _SHIFT_FACTOR:
+            # the whole person beside the model (a step faster than the ICP follows, right after a
+            # (re)initialisation with no velocity to predict): the body moved toward what it left unexplained
+            for start in self._shifted_toward(poses, unexplained):
+                fit, fit_s = fitted(start)
+                if fit_s.total_m < score.total_m * (1.0 - ss.margin):
+                    poses, score = fit, fit_s
+                    self.replaced += 1
+        for kind, side in todo:
             best, best_score = poses, score
             starts = [pose_chain(self.body, poses, kind, side, name) for name in CHAIN_POSTURES[kind]]
             if 0 < ss.candidates < len(starts):
@@ -506,15 +524,30 @@ class Tracker:
                        for p in starts]  # fmt: skip
                 starts = [starts[i] for i in np.argsort(raw)[: ss.candidates]]
             for start in starts:
-                frame = self._hypothesis_frame(points, weights, measurements, start)
-                fit = run_icp(start, frame, self.tables, s, ss.steps, self.clock).limb2fixed
-                fit_s = fit_score(cluster, view, fit, self.tables.params, self._samples, tau, self._field)
+                fit, fit_s = fitted(start)
                 if fit_s.total_m < best_score.total_m:
                     best, best_score = fit, fit_s
             if best_score.total_m < score.total_m * (1.0 - ss.margin):
                 poses, score = best, best_score
                 self.replaced += 1
         return poses
+
+    def _shifted_toward(self, poses: np.ndarray, unexplained: np.ndarray) -> list[np.ndarray]:
+        """The poses (L, 4, 4) moved horizontally half and all of the way from the root toward the centroid
+        of the unexplained points (3, U), by at most `_MAX_SHIFT_M`; none when the centroid is over the root."""
+        up = self.up_fixed
+        shift = unexplained.mean(axis=1) - poses[self._root, :3, 3]
+        shift -= (shift @ up) * up
+        norm = float(np.linalg.norm(shift))
+        if norm <= 1e-3:
+            return []
+        shift *= min(norm, _MAX_SHIFT_M) / norm
+        out = []
+        for f in (0.5, 1.0):
+            moved = poses.copy()
+            moved[:, :3, 3] += f * shift
+            out.append(moved)
+        return out
 
     def _forward(self, poses: np.ndarray) -> np.ndarray:
         """(3,) the root limb's forward axis, horizontal, unit."""
