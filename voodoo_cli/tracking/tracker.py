@@ -243,10 +243,7 @@ class Tracker:
         """
         s = self.settings
         t0 = self.clock()
-        in_body = body_box_mask(points, start, self.tables.params, s.body_box.enlargement_m)
-        if self._floor is not None:
-            # floor points near the feet would pull the shanks down and keep a vanished person "tracked"
-            in_body &= self.up_fixed @ points > self._floor + s.body_box.floor_margin_m
+        in_body = self._in_body_box(points, start)
         pts = points[:, in_body]
         w = weights[in_body]
         t1 = self.clock()
@@ -363,10 +360,9 @@ class Tracker:
 
         def try_starts(candidates: list[np.ndarray]) -> None:
             for start in candidates:
-                frame = self._hypothesis_frame(points, weights, measurements, start)
-                fitted.append(run_icp(start, frame, self.tables, s, steps, self.clock).limb2fixed)
-                scores.append(fit_score(cluster, view, fitted[-1], self.tables.params, self._samples,
-                                        s.init.score_tau_m, self._field))  # fmt: skip
+                fit, score = self._fit_hypothesis(start, points, weights, measurements, cluster, view, steps)
+                fitted.append(fit)
+                scores.append(score)
 
         try_starts(starts)
         n_upright = len(fitted)
@@ -401,8 +397,7 @@ class Tracker:
             # ... unless they explain the view clearly worse than its own: arms that the limb search fitted
             # to a person the trunk was far from (a model sunk 35 cm) are no help to the fresh start
             carried = self._with_arms_of(fitted[best], extra)
-            carried_score = fit_score(cluster, view, carried, self.tables.params, self._samples,
-                                      s.init.score_tau_m, self._field)  # fmt: skip
+            carried_score = self._score(cluster, view, carried)
             if carried_score.total_m <= scores[best].total_m * (1.0 + _POSTURE_MARGIN):
                 fitted[best], scores[best] = carried, carried_score
         # the face decides front / back only where nothing else does: a re-initialisation after a loss has
@@ -462,10 +457,8 @@ class Tracker:
             fits = [(poses, score)]
             for name in ARM_POSTURES:
                 start = pose_arm(self.body, poses, side, name)
-                frame = self._hypothesis_frame(points, weights, measurements, start)
-                fit = run_icp(start, frame, self.tables, s, s.init.hypothesis_steps, self.clock).limb2fixed
-                fits.append((fit, fit_score(cluster, view, fit, self.tables.params, self._samples, s.init.score_tau_m,
-                                             self._field)))  # fmt: skip
+                fits.append(self._fit_hypothesis(start, points, weights, measurements, cluster, view,
+                                                 s.init.hypothesis_steps))  # fmt: skip
             conservative = [fits[0]] + [f for f, n in zip(fits[1:], ARM_POSTURES) if n == "down"]
             plain = min(conservative, key=lambda f: f[1].total_m)
             best = min(fits, key=lambda f: f[1].total_m)
@@ -485,10 +478,7 @@ class Tracker:
         ss = s.search
         if ss.min_unexplained <= 0:
             return poses
-        in_body = body_box_mask(points, poses, self.tables.params, s.body_box.enlargement_m)
-        if self._floor is not None:
-            in_body &= self.up_fixed @ points > self._floor + s.body_box.floor_margin_m
-        near = points[:, in_body]
+        near = points[:, self._in_body_box(points, poses)]
         stride = max(1, near.shape[1] // _SEARCH_CLUSTER_POINTS)
         cluster = np.ascontiguousarray(near[:, ::stride])
         tau = s.init.score_tau_m
@@ -498,13 +488,11 @@ class Tracker:
         if not todo:
             return poses
         view = ViewGrid(points, horizontal_basis(self.up_fixed))
-        score = fit_score(cluster, view, poses, self.tables.params, self._samples, tau, self._field)
+        score = self._score(cluster, view, poses)
         self.searched += len(todo)
 
         def fitted(start: np.ndarray):
-            frame = self._hypothesis_frame(points, weights, measurements, start)
-            fit = run_icp(start, frame, self.tables, s, ss.steps, self.clock).limb2fixed
-            return fit, fit_score(cluster, view, fit, self.tables.params, self._samples, tau, self._field)
+            return self._fit_hypothesis(start, points, weights, measurements, cluster, view, ss.steps)
 
         if len(self._history) < 2 and unexplained.shape[1] * stride >= ss.min_unexplained * _SHIFT_FACTOR:
             # the whole person beside the model (a step faster than the ICP follows, right after a
@@ -520,8 +508,7 @@ class Tracker:
             if 0 < ss.candidates < len(starts):
                 # only the postures that explain the view best as they stand are fitted (a fit costs
                 # `steps` ICP steps of the whole body, a score about a millisecond)
-                raw = [fit_score(cluster, view, p, self.tables.params, self._samples, tau, self._field).total_m
-                       for p in starts]  # fmt: skip
+                raw = [self._score(cluster, view, p).total_m for p in starts]
                 starts = [starts[i] for i in np.argsort(raw)[: ss.candidates]]
             for start in starts:
                 fit, fit_s = fitted(start)
@@ -672,6 +659,28 @@ class Tracker:
         # (stamps less than a millisecond apart are frame numbers, not times: no speed to judge)
         return bool(dt >= 1e-3 and np.linalg.norm(poses[self._root, :3, 3] - last[self._root, :3, 3]) > limit * dt)
 
+    def _in_body_box(self, points: np.ndarray, poses: np.ndarray) -> np.ndarray:
+        """(N,) bool: points (3, N) in the whole-body box at the poses (L, 4, 4) and above the floor margin
+        (floor points near the feet would pull the shanks down and keep a vanished person "tracked")."""
+        s = self.settings
+        in_body = body_box_mask(points, poses, self.tables.params, s.body_box.enlargement_m)
+        if self._floor is not None:
+            in_body &= self.up_fixed @ points > self._floor + s.body_box.floor_margin_m
+        return in_body
+
+    def _score(self, cluster: np.ndarray, view: ViewGrid, poses: np.ndarray):
+        """`fit_score` of the poses (L, 4, 4) against the person's points `cluster` (3, K) and the `view`."""
+        return fit_score(cluster, view, poses, self.tables.params, self._samples, self.settings.init.score_tau_m,
+                         self._field)  # fmt: skip
+
+    def _fit_hypothesis(self, start: np.ndarray, points: np.ndarray, weights: np.ndarray,
+                        measurements: Measurements, cluster: np.ndarray, view: ViewGrid, steps: int):
+        """A hypothesis (L, 4, 4) fitted by `steps` ICP steps (`_hypothesis_frame`) and scored (`_score`):
+        (poses (L, 4, 4), FitScore)."""
+        frame = self._hypothesis_frame(points, weights, measurements, start)
+        fit = run_icp(start, frame, self.tables, self.settings, steps, self.clock).limb2fixed
+        return fit, self._score(cluster, view, fit)
+
     def _hypothesis_frame(self, points: np.ndarray, weights: np.ndarray, measurements: Measurements,
                           start: np.ndarray) -> FrameInputs:
         """`prepare_frame` for an initialisation hypothesis: the closest points without the visible-side
@@ -712,8 +721,7 @@ class Tracker:
             self.last_fit = None
             return 0.0
         view = ViewGrid(near, horizontal_basis(self.up_fixed))
-        self.last_fit = fit_score(np.zeros((3, 0)), view, poses, self.tables.params, self._samples,
-                                  s.init.score_tau_m, self._field)  # fmt: skip
+        self.last_fit = self._score(np.zeros((3, 0)), view, poses)
         return self.last_fit.support
 
     def _yaw_of(self, limb2fixed: np.ndarray, facing2fixed: np.ndarray) -> float:
