@@ -71,13 +71,28 @@ def derive_sizes(doc: dict) -> dict[str, float]:
     root_z = c["humanoid_root"][2]
     skull_z = c["skullbase"][2]
     neck_z = sh_z + NECK_FRACTION * (skull_z - sh_z)
+    # The torso's axis is the line from the hips' middle to the shoulders' (both at x = 0 in the model);
+    # the trunk's centres lie off it: humanoid_root in front, vl5 (the spine is at the back) behind.
+    hip_x = (c["l_hip"][0] + c["r_hip"][0]) / 2.0
+    sh_x = (c["l_shoulder"][0] + c["r_shoulder"][0]) / 2.0
+
+    def off_axis_x(name: str) -> float:
+        z = c[name][2]
+        return float(c[name][0] - (hip_x + (sh_x - hip_x) * (z - hip_z) / (sh_z - hip_z)))
+
     return {
+        "root_x": off_axis_x("humanoid_root"),
+        "sacroiliac_x": off_axis_x("sacroiliac"),
+        "vl5_x": off_axis_x("vl5"),
         "root_z": root_z,
         "sacroiliac_z": c["sacroiliac"][2],
         "vl5_z": c["vl5"][2],
         "skullbase_z": skull_z,
         "crown_z": c["skull_tip"][2],
         "sellion_z": c["sellion_pt"][2],
+        "sellion_x": c["sellion_pt"][0] - c["skullbase"][0],
+        "supramenton_z": c["supramenton_pt"][2],
+        "supramenton_x": c["supramenton_pt"][0] - c["skullbase"][0],
         "neck_z": neck_z,
         "hip_y": hip_y,
         "hip_z": hip_z,
@@ -197,9 +212,9 @@ def default_human(s: dict[str, float], forearms_forward: bool = False) -> dict:
     wrist_on_arm = s["elbow_z"] - s["wrist_z"]
     hand_on_arm = s["elbow_z"] - (s["wrist_z"] + s["hand_tip_z"]) / 2.0
     hanim = {
-        "humanoid_root": _pt("torso", [0, 0, 0]),
-        "sacroiliac": _pt("torso", [0, 0, s["sacroiliac_z"] - s["root_z"]]),
-        "vl5": _pt("torso", [0, 0, s["vl5_z"] - s["root_z"]]),
+        "humanoid_root": _pt("torso", [s["root_x"], 0, 0]),
+        "sacroiliac": _pt("torso", [s["sacroiliac_x"], 0, s["sacroiliac_z"] - s["root_z"]]),
+        "vl5": _pt("torso", [s["vl5_x"], 0, s["vl5_z"] - s["root_z"]]),
         "skullbase": _pt("head", [0, 0, s["skullbase_z"] - s["neck_z"]]),
     }
     for side in "lr":
@@ -210,7 +225,12 @@ def default_human(s: dict[str, float], forearms_forward: bool = False) -> dict:
         hanim[f"{side}_elbow"] = _pt(f"{side}_lower_arm", [0, 0, 0])
         hanim[f"{side}_radiocarpal"] = _pt(f"{side}_lower_arm", [0, 0, wrist_on_arm])
     features = {
-        "face": _pt("head", [0, 0, s["sellion_z"] - s["neck_z"]]),
+        # The skin blob of a face is the face from the brow to the chin (and the neck below it): its centroid
+        # is the middle of the face's front, halfway from the sellion to the supramenton, not the eye line
+        # on the head's axis (that pulled the fitted head 3-5 cm down: skullbase 29-49 mm low when started
+        # from the simulator's truth in every frame, 4-11 mm low with this point).
+        "face": _pt("head", [(s["sellion_x"] + s["supramenton_x"]) / 2.0, 0,
+                             (s["sellion_z"] + s["supramenton_z"]) / 2.0 - s["neck_z"]]),
         "l_hand": _pt("l_lower_arm", [0, 0, hand_on_arm]),
         "r_hand": _pt("r_lower_arm", [0, 0, hand_on_arm]),
     }

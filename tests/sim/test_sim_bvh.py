@@ -90,6 +90,29 @@ def test_real_bvh_subjects_stand_on_the_floor(name):
 
 
 @needs_data
+@pytest.mark.parametrize("name", sorted(REAL))
+def test_vl5_is_lumbar_in_every_file(name):
+    """vl5 lies a quarter of the way from the hips to the shoulders, as in the H-Anim default figure
+    (27 %), whether the file has a lumbar joint (CMU "lowerback") or only a mid-back one (Meredith's
+    "Spine", 44 % up: moved down along the line from the hips to it, which keeps the back's lean)."""
+    motion = bvh_motion(DATA / name, height_m=1.75)
+    P = motion.samples
+    hips = 0.5 * (P[:, JOINT_INDEX["l_hip"]] + P[:, JOINT_INDEX["r_hip"]])
+    trunk = 0.5 * (P[:, JOINT_INDEX["l_shoulder"]] + P[:, JOINT_INDEX["r_shoulder"]]) - hips
+    lumbar = P[:, JOINT_INDEX["vl5"]] - hips
+    along = np.einsum("fi,fi->f", lumbar, trunk) / np.einsum("fi,fi->f", trunk, trunk)
+    assert 0.2 < np.median(along) < 0.3, np.median(along)
+    # the file's spine joint, in the same frame as the samples: the motion's frame differs from the
+    # file's by a rotation about z and a shift, so compare directions' elevations
+    data = read_bvh(DATA / name)
+    world = bvh_world_positions(data)[..., [2, 0, 1]]
+    names = {hanim: world[:, index] for hanim, index in map_hanim_joints(data.names).items()}
+    spine = names["vl5"] - 0.5 * (names["l_hip"] + names["r_hip"])
+    elevation = lambda v: v[:, 2] / np.linalg.norm(v, axis=1)  # noqa: E731
+    np.testing.assert_allclose(elevation(lumbar), elevation(spine), atol=1e-9)
+
+
+@needs_data
 def test_height_option_scales_the_subject():
     motion = bvh_motion(DATA / "pymo_walk_meredith.bvh", height_m=1.9)
     natural = bvh_motion(DATA / "pymo_walk_meredith.bvh")

@@ -31,13 +31,15 @@ def _stack(body, poses):
     return np.stack([poses[n] for n in body.limb_names])
 
 
-def _face_ray(body, poses, range_m=None, top_m=0.11, drop_m=0.0):
-    """A skin blob's ray through the face point (`drop_m` lower), its top edge `top_m` above the face point
-    (a face: up to the hairline, 11 cm; a nape seen past a head turned away: -0.03 m, 0.07 m lower)."""
+def _face_ray(body, poses, range_m=None, top_m=0.10, drop_m=0.0):
+    """A skin blob's ray through the face point (`drop_m` lower), its top edge `top_m` above the skull base
+    (a face: up to the hairline, 8-12 cm in the simulator; a nape seen past a head turned away: -3 to +1 cm,
+    its middle 7 cm under the face point)."""
     face = body.features_xyz(poses)["face"] - np.array([0.0, 0.0, drop_m])
+    skull = body.joints_xyz(poses)["skullbase"]
     d = face - CAMERA_XYZ
     r = np.linalg.norm(d)
-    top = face + np.array([0.0, 0.0, drop_m + top_m]) - CAMERA_XYZ
+    top = np.array([face[0], face[1], skull[2] + top_m]) - CAMERA_XYZ
     extra = dict(ray_origins_xyz=CAMERA_XYZ[None].copy(), ray_directions_xyz=(d / r)[None], ray_weights=np.ones(1),
                  ray_features=("skin",), ray_sizes_px=np.full(1, 50.0),
                  ray_top_directions_xyz=(top / np.linalg.norm(top))[None])  # fmt: skip
@@ -67,7 +69,7 @@ def test_face_seen_needs_a_skin_ray_near_the_face_at_an_agreeing_range():
     assert face_seen(face, o, d, ("l_hand",), None, 0.12, 0.4) is None  # a labelled hand is no face
 
 
-def test_face_seen_wants_the_skin_to_reach_above_the_face_point():
+def test_face_seen_wants_the_skin_to_reach_above_the_skull_base():
     """A face's skin reaches up to the hairline; the nape seen past a head turned away stops below the hair."""
     o, d = np.zeros((1, 3)), np.array([[1.0, 0.0, 0.0]])
     face, up = np.array([2.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
@@ -86,16 +88,21 @@ def test_face_seen_wants_the_skin_to_reach_above_the_face_point():
     assert face_seen(face, o, d, ("skin",), None, 0.12, 0.4, tops=top(0.11), head_up=sideways,
                      head_length_m=0.275) is None  # fmt: skip
     assert face_seen(face, o, d, ("skin",), None, 0.12, 0.4, tops=None, **kw) is not None  # no tops: not judged
+    # measured from the skull base when given (the default body's face point lies 3.5 cm under it)
+    skull = face + np.array([0.0, 0.0, 0.035])
+    assert face_seen(face, o, d, ("skin",), None, 0.12, 0.4, tops=top(0.09), **kw) is not None
+    assert face_seen(face, o, d, ("skin",), None, 0.12, 0.4, tops=top(0.09), skullbase_xyz=skull, **kw) is None
+    assert face_seen(face, o, d, ("skin",), None, 0.12, 0.4, tops=top(0.12), skullbase_xyz=skull, **kw) is not None
 
 
 def test_a_nape_blob_does_not_turn_a_model_facing_away(human):
     """The person faces away; the camera sees the skin of the nape below the hair (7 cm below the face point,
-    its top 3 cm below): no reason to turn the model to face the camera."""
+    its top 2 cm under the skull base): no reason to turn the model to face the camera."""
     tracker = Tracker(human, load_settings())
     truth = _stack(human, pose_body(human, facing_camera(2.5)))
     away = turn_around(truth, mirror_limbs(human.limb_names))
     poses = {n: away[i] for i, n in enumerate(human.limb_names)}
-    nape = measurements(render(human, poses), **_face_ray(human, poses, top_m=-0.03, drop_m=0.07))
+    nape = measurements(render(human, poses), **_face_ray(human, poses, top_m=-0.02, drop_m=0.07))
     assert not tracker._faces_away(away, nape)
     face = measurements(render(human, poses), **_face_ray(human, poses, drop_m=0.07))
     assert tracker._faces_away(away, face)  # the same blob reaching up to a hairline is a face
@@ -109,7 +116,7 @@ def test_a_face_seen_while_tracking_turns_a_model_fitted_back_to_front(human):
     start = {n: backwards[i] for i, n in enumerate(human.limb_names)}
     n = load_settings().heading.face_frames
     assert n >= 1
-    for blob, turned in ((dict(), True), (dict(top_m=-0.03, drop_m=0.07), False)):
+    for blob, turned in ((dict(), True), (dict(top_m=-0.02, drop_m=0.07), False)):
         tracker = Tracker(human, load_settings())
         m = measurements(_scene(human, truth), **_face_ray(human, truth, **blob))
         cosines = [_forward_toward_camera(tracker.track(0, m, init=start))]

@@ -319,6 +319,33 @@ def guess_unit_scale(rest_height_units: float) -> tuple[str, float]:
     return best
 
 
+# vl5 (the lowest lumbar vertebra) lies this fraction of the way from the hips to the shoulders in the
+# H-Anim default figure (DiamondMan: 0.143 m of 0.525 m).
+_REST = rest_skeleton(1.75)
+_VL5_TRUNK_FRACTION = float(
+    (_REST[JOINT_INDEX["vl5"], 2] - _REST[JOINT_INDEX["l_hip"], 2])
+    / (_REST[JOINT_INDEX["l_shoulder"], 2] - _REST[JOINT_INDEX["l_hip"], 2])
+)
+# A file's lowest spine joint higher than this fraction is a mid-back joint, not vl5.
+_VL5_MAX_TRUNK_FRACTION = 0.35
+
+
+def _lower_vl5(P: np.ndarray, hips: np.ndarray) -> None:
+    """Move vl5 in `P` (F, 16, 3) down to the lumbar height when the file's spine joint sits mid-back.
+
+    CMU files have a "lowerback" joint at 25 % of the trunk; a file with a single spine joint (Meredith's
+    "Spine", 44 %) would otherwise put the truth's vl5 12 cm above the vertebra it names. The joint is
+    moved along the hips -> spine-joint line, so the lower back keeps its direction; `hips` (F, 3).
+    """
+    vl5 = JOINT_INDEX["vl5"]
+    shoulders = 0.5 * (P[:, JOINT_INDEX["l_shoulder"]] + P[:, JOINT_INDEX["r_shoulder"]])
+    trunk = shoulders - hips
+    along = np.einsum("fi,fi->f", P[:, vl5] - hips, trunk) / np.maximum(np.einsum("fi,fi->f", trunk, trunk), 1e-12)
+    fraction = float(np.median(along))
+    if fraction > _VL5_MAX_TRUNK_FRACTION:
+        P[:, vl5] = hips + (P[:, vl5] - hips) * (_VL5_TRUNK_FRACTION / fraction)
+
+
 def bvh_motion(path: str | Path, height_m: float | None = None, scale: float | None = None,
                fps: float | None = None, in_place: bool = False) -> SampledMotion:
     """An H-Anim motion from a BVH file (see the module docstring); `height_m` None keeps the subject's size.
@@ -342,6 +369,7 @@ def bvh_motion(path: str | Path, height_m: float | None = None, scale: float | N
     hips = 0.5 * (P[:, HANIM_JOINTS.index("l_hip")] + P[:, HANIM_JOINTS.index("r_hip")])
     if mapping["sacroiliac"] == mapping["humanoid_root"]:
         P[:, HANIM_JOINTS.index("sacroiliac")] = hips
+    _lower_vl5(P, hips)
     # humanoid_root: a BVH root ("Hips") sits wherever the file's author put it (CMU: 9 cm ABOVE the
     # hip joints), while H-Anim puts humanoid_root on the spine 0.091 m below the hips of its 1.75 m
     # default figure (0.824 vs 0.915 m). Place it the H-Anim way, so the truth means the same joint

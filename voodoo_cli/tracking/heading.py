@@ -34,11 +34,14 @@ def turn_around(limb2fixed: np.ndarray, mirror: np.ndarray) -> np.ndarray:
     return limb2fixed[mirror] @ _HALF_TURN_Z
 
 
-# A face's skin reaches up to the hairline, well above the face point (simulated heads: 11 cm above it;
-# a real forehead's hairline lies 10-14 cm over the ear lobes); seen past a head turned away, the skin is the
-# nape below the hair, whose top lies under the face point (simulated: 7 cm under it). Skin whose top edge
-# is not at least this share of the head limb's length above the face point is no face.
-FACE_TOP_HEAD_LENGTHS = 0.2
+# A face's skin reaches up to the hairline, well above the skull base (simulated heads, top edge over the
+# true skull base: +8.3 to +12.5 cm facing the camera; a real forehead's hairline lies 10-14 cm over the ear
+# lobes); seen past a head turned away, the skin is the nape below the hair (-3.2 to +0.9 cm). Skin whose
+# top edge is not at least this share of the head limb's length (6.6 cm of the default 27.5) above the
+# skull base is no face. Measured from the skull base, not from the face point: that point is where a face
+# blob's centroid lies (mid-face, since 2026-12-15), 4.5 cm below the eye line it used to be on, and a
+# threshold over it let the nape of a walker facing away pass for a face.
+FACE_TOP_HEAD_LENGTHS = 0.24
 
 
 def face_seen(
@@ -52,6 +55,7 @@ def face_seen(
     head_up: np.ndarray | None = None,
     head_length_m: float = 0.0,
     tops: np.ndarray | None = None,
+    skullbase_xyz: np.ndarray | None = None,
 ) -> np.ndarray | None:
     """The origin (3,) of a face or skin ray passing within `gate_m` of the face point `face_xyz` (3,),
     or None. A skin blob where the head is means the face is what the camera sees there (the back of a
@@ -60,8 +64,8 @@ def face_seen(
 
     With the head's axis `head_up` (3,, unit), `head_length_m` and `tops` (M, 3), the directions through
     the blobs' top edges, the top edge (at the blob's measured range, else at the face point's distance)
-    must lie `FACE_TOP_HEAD_LENGTHS` head lengths above the face point along that axis: a nape seen past
-    a head turned away is skin too, below the hair."""
+    must lie `FACE_TOP_HEAD_LENGTHS` head lengths above `skullbase_xyz` (3,; None: the face point) along
+    that axis: a nape seen past a head turned away is skin too, below the hair."""
     rows = np.array([f in ("skin", "face") for f in features], dtype=bool)
     if not rows.any():
         return None
@@ -76,7 +80,8 @@ def face_seen(
     if head_up is not None and head_length_m > 0.0 and tops is not None and len(tops) == len(features):
         depth = along if r is None else np.where(np.isfinite(r), r, along)
         top = o + depth[:, None] * np.asarray(tops, dtype=float)[rows]  # (M', 3) the blobs' top edges
-        rise = (top - face_xyz[None, :]) @ np.asarray(head_up, dtype=float)
+        base = face_xyz if skullbase_xyz is None else np.asarray(skullbase_xyz, dtype=float)
+        rise = (top - base[None, :]) @ np.asarray(head_up, dtype=float)
         ok &= rise >= FACE_TOP_HEAD_LENGTHS * head_length_m
     if not ok.any():
         return None

@@ -429,12 +429,17 @@ class Tracker:
             return False
         T = poses[self._limb_of[face.limb]]
         face_xyz = T[:3, :3] @ face.position_m + T[:3, 3]
+        skull = self.body.hanim_joints.get("skullbase")
+        skull_xyz = None
+        if skull is not None:
+            S = poses[self._limb_of[skull.limb]]
+            skull_xyz = S[:3, :3] @ skull.position_m + S[:3, 3]
         origin = face_seen(face_xyz, np.asarray(measurements.ray_origins_xyz, dtype=float).reshape(-1, 3),
                            np.asarray(measurements.ray_directions_xyz, dtype=float).reshape(-1, 3),
                            tuple(measurements.ray_features), measurements.ray_ranges_m, gate,
                            float(measurements.range_tolerance_m), head_up=T[:3, 2],
                            head_length_m=self.body.limb(face.limb).length_m,
-                           tops=measurements.ray_top_directions_xyz)  # fmt: skip
+                           tops=measurements.ray_top_directions_xyz, skullbase_xyz=skull_xyz)  # fmt: skip
         if origin is None:
             return False
         up = self.up_fixed
