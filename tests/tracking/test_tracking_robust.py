@@ -103,6 +103,43 @@ def test_profile_walker_faces_the_way_it_walks(tmp_path):
     # (its joints are not yet close: profile walking is the tracker's weak case, see docs/tracker.md)
 
 
+def _walk_turns(human, path_xy, rate_hz=15.0, **heading):
+    """Frame indices where `Tracker._check_heading` turned a model facing +x whose root follows `path_xy`
+    (F, 2) m in the fixed frame."""
+    settings = load_settings()
+    if heading:
+        import dataclasses
+
+        settings = dataclasses.replace(settings, heading=dataclasses.replace(settings.heading, **heading))
+    tracker = Tracker(human, settings)
+    poses = np.stack([pose_body(human, facing_camera(2.5, yaw_rad=np.pi))[n] for n in human.limb_names])
+    turned = []
+    for i, (x, y) in enumerate(path_xy):
+        moved = poses.copy()
+        moved[:, 0, 3] += x
+        moved[:, 1, 3] += y
+        out = tracker._check_heading(int(i * 1e9 / rate_hz), moved)
+        if not np.allclose(out, moved):
+            turned.append(i)
+            poses = out.copy()
+            poses[:, 0, 3] -= x
+            poses[:, 1, 3] -= y
+    return turned
+
+
+def test_walking_backwards_turns_the_model_and_swaying_does_not(human):
+    """A model facing +x whose root walks steadily along -x at 0.8 m/s is turned round (people walk
+    forwards); the same root swaying 0.2 m back and forth along x at a step's pace (peaks of 0.6 m/s over
+    the check's window, as the in-place motion capture has) is a person staying put and is not, though the
+    speed alone would have turned it (`min_straightness` 0)."""
+    t = np.arange(30) / 15.0
+    walk = np.column_stack([-0.8 * t, np.zeros_like(t)])
+    assert _walk_turns(human, walk)
+    sway = np.column_stack([0.2 * np.sin(2 * np.pi * 1.0 * t), 0.02 * np.cos(2 * np.pi * 0.5 * t)])
+    assert not _walk_turns(human, sway)
+    assert _walk_turns(human, sway, min_straightness=0.0)
+
+
 # --- loss and recovery --------------------------------------------------------------------------------
 
 

@@ -114,6 +114,8 @@ class Heading:
     min_cosine: float
     frames: int
     face_frames: int = 0  # a face seen behind the model's back this many frames in a row turns it (0: off)
+    # the root's horizontal displacement over the window at least this share of its path: a walk (0: any path)
+    min_straightness: float = 0.0
 
 
 @dataclass(frozen=True)

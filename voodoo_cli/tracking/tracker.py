@@ -582,8 +582,9 @@ class Tracker:
         """Turn the model's front to the back when the person walks backwards (DESIGN.md: front and back
         look alike to a depth sensor; people walk forwards).
 
-        Over the last `heading.window_s`, when the root moved faster than `heading.min_speed_mps` and the
-        body's forward axis points against the motion (cosine below `-heading.min_cosine`) in
+        Over the last `heading.window_s`, when the root moved faster than `heading.min_speed_mps` along a
+        straight path (displacement at least `heading.min_straightness` of the path) and the body's
+        forward axis points against the motion (cosine below `-heading.min_cosine`) in
         `heading.frames` frames in a row, the model is relabelled: left and right limbs swap poses and
         every limb turns 180 degrees about its own axis. Every surface stays where it was (the fit to the
         data is unchanged), only front and back, left and right are exchanged.
@@ -604,6 +605,12 @@ class Tracker:
         fwd = poses[self._root, :3, 0] - (poses[self._root, :3, 0] @ up) * up
         fwd /= max(np.linalg.norm(fwd), 1e-9)
         backwards = speed > h.min_speed_mps and fwd @ v / speed < -h.min_cosine
+        if backwards and h.min_straightness > 0:
+            # a walk goes straight; a person staying in place (swaying, hopping, a treadmill) moves back and
+            # forth, and a half swing backwards is no walk (in-place motion capture: 0.3-0.6 m/s over 0.6 s)
+            steps = np.diff(np.array([p for _, p in self._track_xyz]), axis=0)
+            steps -= np.outer(steps @ up, up)
+            backwards = speed * dt >= h.min_straightness * float(np.linalg.norm(steps, axis=1).sum())
         self._backwards = self._backwards + 1 if backwards else 0
         if self._backwards < h.frames:
             return poses
