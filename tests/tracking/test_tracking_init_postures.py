@@ -93,6 +93,10 @@ def test_face_seen_wants_the_skin_to_reach_above_the_skull_base():
     assert face_seen(face, o, d, ("skin",), None, 0.12, 0.4, tops=top(0.09), **kw) is not None
     assert face_seen(face, o, d, ("skin",), None, 0.12, 0.4, tops=top(0.09), skullbase_xyz=skull, **kw) is None
     assert face_seen(face, o, d, ("skin",), None, 0.12, 0.4, tops=top(0.12), skullbase_xyz=skull, **kw) is not None
+    # a small blob (an ear, a nape past the hair: its top 3 cm over its centroid) is no face, however high
+    low_skull = face - np.array([0.0, 0.0, 0.06])
+    assert face_seen(face, o, d, ("skin",), None, 0.12, 0.4, tops=top(0.03), skullbase_xyz=low_skull, **kw) is None
+    assert face_seen(face, o, d, ("skin",), None, 0.12, 0.4, tops=top(0.07), skullbase_xyz=low_skull, **kw) is not None
 
 
 def test_a_nape_blob_does_not_turn_a_model_facing_away(human):

@@ -42,6 +42,11 @@ def turn_around(limb2fixed: np.ndarray, mirror: np.ndarray) -> np.ndarray:
 # blob's centroid lies (mid-face, since 2026-12-15), 4.5 cm below the eye line it used to be on, and a
 # threshold over it let the nape of a walker facing away pass for a face.
 FACE_TOP_HEAD_LENGTHS = 0.24
+# ... and a face's blob reaches well above its own centroid: from the mouth to the hairline, 9-14 cm on the
+# simulator's subjects seen from the front (its top edge against its centroid, at the blob's range); what
+# a camera sees of a head turned away (the nape, an ear past the hair) is a small blob, 3-4 cm from its
+# centroid to its top. At least this share of the head limb's length (5.5 cm of the default 27.5).
+FACE_EXTENT_HEAD_LENGTHS = 0.2
 
 
 def face_seen(
@@ -65,7 +70,8 @@ def face_seen(
     With the head's axis `head_up` (3,, unit), `head_length_m` and `tops` (M, 3), the directions through
     the blobs' top edges, the top edge (at the blob's measured range, else at the face point's distance)
     must lie `FACE_TOP_HEAD_LENGTHS` head lengths above `skullbase_xyz` (3,; None: the face point) along
-    that axis: a nape seen past a head turned away is skin too, below the hair."""
+    that axis, and `FACE_EXTENT_HEAD_LENGTHS` from the blob's centroid: a nape or an ear seen past a head
+    turned away is skin too, below the hair and small."""
     rows = np.array([f in ("skin", "face") for f in features], dtype=bool)
     if not rows.any():
         return None
@@ -83,6 +89,8 @@ def face_seen(
         base = face_xyz if skullbase_xyz is None else np.asarray(skullbase_xyz, dtype=float)
         rise = (top - base[None, :]) @ np.asarray(head_up, dtype=float)
         ok &= rise >= FACE_TOP_HEAD_LENGTHS * head_length_m
+        extent = np.linalg.norm(top - (o + depth[:, None] * d), axis=1)  # (M',) centroid to top edge
+        ok &= extent >= FACE_EXTENT_HEAD_LENGTHS * head_length_m
     if not ok.any():
         return None
     return o[int(np.argmin(np.where(ok, dist, np.inf)))]
