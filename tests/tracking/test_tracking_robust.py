@@ -4,6 +4,7 @@ in tmp_path, tracked from the ToF alone through the same ingest and sensor code 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -108,8 +109,6 @@ def _walk_turns(human, path_xy, rate_hz=15.0, **heading):
     (F, 2) m in the fixed frame."""
     settings = load_settings()
     if heading:
-        import dataclasses
-
         settings = dataclasses.replace(settings, heading=dataclasses.replace(settings.heading, **heading))
     tracker = Tracker(human, settings)
     poses = np.stack([pose_body(human, facing_camera(2.5, yaw_rad=np.pi))[n] for n in human.limb_names])

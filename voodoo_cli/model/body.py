@@ -30,6 +30,10 @@ class PointOnLimb:
     limb: str
     position_m: np.ndarray
 
+    def at(self, limb2fixed: np.ndarray) -> np.ndarray:
+        """(3,) the point in the frame of its limb's pose `limb2fixed` (4, 4)."""
+        return limb2fixed[:3, :3] @ self.position_m + limb2fixed[:3, 3]
+
 
 def _r(values: Any, digits: int = 6) -> list[float]:
     return [round(float(v), digits) + 0.0 for v in np.asarray(values, dtype=float).ravel()]
@@ -89,11 +93,7 @@ class BodyModel:
         return {limb.name: limb.rest_limb2body.copy() for limb in self.limbs}
 
     def _points_xyz(self, points: dict[str, PointOnLimb], limb2fixed: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        out = {}
-        for name, p in points.items():
-            T = limb2fixed[p.limb]
-            out[name] = T[:3, :3] @ p.position_m + T[:3, 3]
-        return out
+        return {name: p.at(limb2fixed[p.limb]) for name, p in points.items()}
 
     def joints_xyz(self, limb2fixed: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """H-Anim joint name -> (3,) position in the frame of `limb2fixed`, in `joint_names` order."""

@@ -294,6 +294,9 @@ def bvh_rest_height(data: BvhData) -> float:
     return float(rest[:, 1].max() - rest[:, 1].min())
 
 
+_REST = rest_skeleton(1.75)  # the H-Anim default figure's joints (16, 3), 1.75 m
+
+
 def _stature_and_floor(P: np.ndarray) -> tuple[float, float]:
     """(stature m, floor height m) of H-Anim joints P (F, 16, 3), z up, at the file's size.
 
@@ -307,8 +310,7 @@ def _stature_and_floor(P: np.ndarray) -> tuple[float, float]:
     ankles = P[:, [JOINT_INDEX["l_talocrural"], JOINT_INDEX["r_talocrural"]], 2].min(axis=1)  # (F,)
     stance = float(np.percentile(ankles, 10.0))
     over = float(np.percentile(P[:, JOINT_INDEX["skullbase"], 2] - stance, 90.0))
-    rest = rest_skeleton(1.75)
-    rest_over = float(rest[JOINT_INDEX["skullbase"], 2] - rest[JOINT_INDEX["l_talocrural"], 2])
+    rest_over = float(_REST[JOINT_INDEX["skullbase"], 2] - _REST[JOINT_INDEX["l_talocrural"], 2])
     s = over / rest_over  # the subject's size against the 1.75 m figure
     return 1.75 * s, stance - SOLE_BELOW_ANKLE_M * s
 
@@ -321,7 +323,6 @@ def guess_unit_scale(rest_height_units: float) -> tuple[str, float]:
 
 # vl5 (the lowest lumbar vertebra) lies this fraction of the way from the hips to the shoulders in the
 # H-Anim default figure (DiamondMan: 0.143 m of 0.525 m).
-_REST = rest_skeleton(1.75)
 _VL5_TRUNK_FRACTION = float(
     (_REST[JOINT_INDEX["vl5"], 2] - _REST[JOINT_INDEX["l_hip"], 2])
     / (_REST[JOINT_INDEX["l_shoulder"], 2] - _REST[JOINT_INDEX["l_hip"], 2])

@@ -428,12 +428,9 @@ class Tracker:
         if gate <= 0 or face is None or not measurements.ray_features:
             return False
         T = poses[self._limb_of[face.limb]]
-        face_xyz = T[:3, :3] @ face.position_m + T[:3, 3]
+        face_xyz = face.at(T)
         skull = self.body.hanim_joints.get("skullbase")
-        skull_xyz = None
-        if skull is not None:
-            S = poses[self._limb_of[skull.limb]]
-            skull_xyz = S[:3, :3] @ skull.position_m + S[:3, 3]
+        skull_xyz = None if skull is None else skull.at(poses[self._limb_of[skull.limb]])
         origin = face_seen(face_xyz, np.asarray(measurements.ray_origins_xyz, dtype=float).reshape(-1, 3),
                            np.asarray(measurements.ray_directions_xyz, dtype=float).reshape(-1, 3),
                            tuple(measurements.ray_features), measurements.ray_ranges_m, gate,
