@@ -93,3 +93,23 @@ def test_band_targets_pull_limbs_together(human):
         rows = table.limb == head
         # in the head's frame, its band points are asked to move back by the gap (or half of it)
         np.testing.assert_allclose((p - x)[:, rows].T, np.tile([-0.05 * frac, 0, 0], (rows.sum(), 1)), atol=1e-12)
+
+
+def test_the_root_is_pulled_by_a_band_as_much_as_the_weaker_limb_is_measured(human):
+    """`root_weight` "weaker": a torso row scales with the smaller of the torso's and the partner's measured
+    weight (a hidden arm, guessed, hardly moves a well-measured torso); every other row, and "own" (paper),
+    with the acting limb's own weight."""
+    body, poses = human
+    table = band_table(body)
+    torso, l_arm = body.limb_names.index("torso"), body.limb_names.index("l_upper_arm")
+    measured = np.full(len(body.limbs), 100.0)
+    measured[torso], measured[l_arm] = 1000.0, 0.0
+    own = band_rows(table, poses, measured, 0.5, 20.0, "partner")[2]
+    weaker = band_rows(table, poses, measured, 0.5, 20.0, "partner", root_weight="weaker")[2]
+    assert table.on_root.sum() and np.array_equal(table.on_root, table.limb == torso)
+    to_arm = table.on_root & (table.partner == l_arm)
+    to_head = table.on_root & (table.partner == body.limb_names.index("head"))
+    np.testing.assert_allclose(own[to_arm], 0.5 * 1000.0 * table.unit_weight[to_arm])
+    np.testing.assert_allclose(weaker[to_arm], 0.5 * 20.0 * table.unit_weight[to_arm])  # min_limb_weight
+    np.testing.assert_allclose(weaker[to_head], 0.5 * 100.0 * table.unit_weight[to_head])
+    np.testing.assert_array_equal(weaker[~table.on_root], own[~table.on_root])

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import time
 
 import numpy as np
 import pytest
@@ -21,6 +22,7 @@ from tracking_synth import (
 
 from voodoo_cli.model import body_from_json, load_body_model, shipped_body_path
 from voodoo_cli.tracking import STAGES, STEP_STAGES, Tracker, load_settings
+from voodoo_cli.tracking.icp import run_icp
 from voodoo_cli.tracking.types import FrameResult
 
 # exact samples all around every limb (`surface_points`) are no one-sided view: matched to the closest
@@ -66,17 +68,24 @@ def test_one_sided_noisy_view_stays_close(human):
     assert all(r.status == "tracking" for r in results)
 
 
-def test_walking_sideways_stays_captured(human):
-    """8 cm a frame sideways (DESIGN.md: 5-10 cm at 15 Hz): the prediction keeps the model on the person."""
+@pytest.mark.parametrize("root_band_weight", ["own", "weaker"])
+def test_walking_sideways_stays_captured(human, root_band_weight):
+    """8 cm a frame sideways (DESIGN.md: 5-10 cm at 15 Hz), starting from standing still: the prediction
+    keeps the model on the person. With the paper's bands (`own`) every frame is within 4 cm; with the
+    torso pulled only as much as its weaker neighbour is measured (`weaker`, the default) the arms drag
+    the torso along less and it lags up to 7-8 cm for a few frames before it has the speed (the trade
+    for the profile views, docs/tracker.md "Hidden limbs"), and is within 2 cm again by the end."""
     rng = np.random.default_rng(12)
     frames, truths = [], []
     for i in range(15):
         truth = pose_body(human, facing_camera(2.8, -0.6 + 0.08 * i))
         truths.append(truth)
         frames.append(render(human, truth, noise_m=0.005, rng=rng))
-    _, results = _track(human, load_settings(), frames, truths[0])
+    settings = load_settings(overrides={"joints.root_band_weight": root_band_weight})
+    _, results = _track(human, settings, frames, truths[0])
     errors = [np.mean(list(joint_errors(human, r.limb2fixed, t).values())) for r, t in zip(results, truths)]
-    assert max(errors) < 0.04, errors
+    assert max(errors) < (0.04 if root_band_weight == "own" else 0.08), errors
+    assert max(errors[-3:]) < 0.02, errors
     assert all(r.status == "tracking" for r in results)
 
 
@@ -280,3 +289,36 @@ def test_reinitialised_on_a_person_who_comes_back_bowing(human):
     assert [r.status for r in results[:3]] == ["tracking"] * 3
     assert [r.status for r in results[7:]] == ["reinitialised", "tracking"]
     assert np.mean(list(joint_errors(human, results[-1].limb2fixed, truth).values())) < 0.06
+
+
+def test_a_hidden_arm_off_its_shoulder_neither_stays_off_nor_turns_the_torso(human):
+    """A person in profile whose far arm has no points (docs/tracker.md, "Hidden limbs"), tracked from a start
+    with that arm 6 cm off its shoulder (as after a frame whose stray points pulled it off): carried by the
+    torso hinged at the shoulder (posture rows), the arm's gap closes within a few frames, and the torso,
+    pulled by the arm only as much as the arm is measured (`joints.root_band_weight` "weaker"), keeps its
+    heading. Before, the carried gap stayed (the band stretched frame after frame) and turned the torso."""
+    truth = pose_body(human, facing_camera(2.5, yaw_rad=-np.pi / 2))
+    arm = ("l_upper_arm", "l_lower_arm")
+    hidden = {n: T.copy() for n, T in truth.items()}
+    for n in arm:
+        hidden[n][2, 3] += 50.0  # out of the camera's view: the far arm has no points
+    person = render(human, hidden, noise_m=0.005, rng=np.random.default_rng(3))
+    pts = np.ascontiguousarray(person.T)
+    tracker = Tracker(human, load_settings())
+    poses = np.stack([truth[n] for n in human.limb_names])
+    back = -truth["torso"][:3, 0]  # the torso's x axis is the body's forward
+    for n in arm:
+        poses[human.limb_names.index(n), :3, 3] += 0.06 * back
+    for _ in range(5):  # five frames of the same view, each from the last one's result
+        frame, _, _ = tracker.prepare_frame(pts, np.ones(pts.shape[1]), measurements(person), poses)
+        poses = run_icp(poses, frame, tracker.tables, tracker.settings, tracker.settings.icp.max_steps,
+                        time.perf_counter).limb2fixed
+    final = dict(zip(human.limb_names, poses))
+    turn = Rotation.from_matrix(final["torso"][:3, :3] @ truth["torso"][:3, :3].T).magnitude()
+    assert np.degrees(turn) < 2.0
+    shoulder = next(j for j in human.joints if j.child_limb == "l_upper_arm")
+    on_torso, on_arm = (p.mean(axis=0) for p in shoulder.band_points())
+    gap = final["torso"][:3, :3] @ on_torso + final["torso"][:3, 3] - (
+        final["l_upper_arm"][:3, :3] @ on_arm + final["l_upper_arm"][:3, 3]
+    )
+    assert np.linalg.norm(gap) < 0.015

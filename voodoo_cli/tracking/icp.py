@@ -43,6 +43,10 @@ class BodyTables:
     hold_points: np.ndarray  # (3, H) points in their limb frame: model = data, tiny weight
     parent: np.ndarray  # (L,) index of each limb's parent limb, -1 for the root
     reach: np.ndarray  # (L,) farthest surface point from the limb origin (rotation -> displacement)
+    # (4, L) homogeneous: each limb's joint with its parent (the middle of that joint's band points) in the
+    # limb's own frame and in the parent's frame; a zero column for the root
+    joint_in_limb: np.ndarray
+    joint_in_parent: np.ndarray
     feet: np.ndarray = field(default_factory=lambda: np.zeros(0, np.intp))  # lower legs: their far end is a sole
     hinge_limits: HingeLimits | None = None  # hinges with a flexion range
     swing_limits: SwingLimits | None = None  # joints with a swing range (the hips)
@@ -61,20 +65,39 @@ def body_tables(body: BodyModel, settings: TrackerSettings) -> BodyTables:
     pts[:, 1, 0] = params[:, 0]
     pts[:, 2, 1] = params[:, 1]
     pts[:, 3, 2] = params[:, 4]
+    parent = np.array([-1 if b.parent is None else body.limb_names.index(b.parent) for b in body.limbs], np.intp)
+    bands = band_table(body)
+    joint_in_limb, joint_in_parent = _parent_joints(bands, parent)
     return BodyTables(
         names=body.limb_names,
         params=params,
         adjacency=body.adjacency(),
-        bands=band_table(body),
+        bands=bands,
         features=feature_table(body, settings.features.face_weight, settings.features.hand_weight),
         hold_limb=np.repeat(np.arange(L), 4),
         hold_points=np.ascontiguousarray(pts.reshape(-1, 3).T),
-        parent=np.array([-1 if b.parent is None else body.limb_names.index(b.parent) for b in body.limbs], np.intp),
+        parent=parent,
         reach=np.hypot(params[:, 4], np.max(params[:, :4], axis=1)),
         feet=np.array([i for i, n in enumerate(body.limb_names) if n.endswith("lower_leg")], dtype=np.intp),
         hinge_limits=HingeLimits.of(body),
         swing_limits=SwingLimits.of(body),
+        joint_in_limb=joint_in_limb,
+        joint_in_parent=joint_in_parent,
     )
+
+
+def _parent_joints(bands: BandTable, parent: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(4, L) homogeneous points: the middle of the band points joining each limb to its parent, in the
+    limb's frame and in the parent's (column of the root: zeros, as of a limb without such bands)."""
+    L = parent.size
+    in_limb, in_parent = np.zeros((4, L)), np.zeros((4, L))
+    for i in np.flatnonzero(parent >= 0):
+        rows = np.flatnonzero((bands.limb == i) & (bands.partner == parent[i]))
+        if rows.size:
+            in_limb[:3, i] = bands.model_limb[:, rows].mean(axis=1)
+            in_parent[:3, i] = bands.partner_limb[:, rows].mean(axis=1)
+            in_limb[3, i] = in_parent[3, i] = 1.0
+    return in_limb, in_parent
 
 
 @dataclass(frozen=True)
@@ -181,12 +204,18 @@ def run_icp(
     margin = settings.limb_boxes.share_margin_m
     feat = tables.features
     hold_w = np.full(tables.hold_limb.size, settings.joints.hold_weight)
-    # posture rows: a limb with little data keeps its pose relative to its parent at the frame's start (a
-    # hidden arm is carried by the torso instead of spinning freely about a one-point shoulder band)
+    # posture rows: a limb with little data keeps its orientation relative to its parent at the frame's
+    # start (a hidden arm is carried by the torso instead of spinning freely about a one-point shoulder band)
     has_parent = tables.parent >= 0
     posture_limb = np.flatnonzero(has_parent[tables.hold_limb])
     parent_rows = tables.parent[has_parent]
     start_rel = invert(limb2fixed[parent_rows]) @ limb2fixed[has_parent]  # (P, 4, 4) limb in parent
+    # ... hinged at its joint: the start's gap between the limb's and the parent's joint points is not
+    # carried along (a hidden arm kept a gap of the start frame after frame, and its band, always
+    # stretched, twisted the torso toward it: 22 degrees in one profile frame of cmu_walk-N fitted from the truth)
+    joint_child = tables.joint_in_limb[:, has_parent]  # (4, P)
+    joint_parent = tables.joint_in_parent[:, has_parent]
+    hinged = tables.joint_in_limb[3, has_parent, None] > 0  # (P, 1)
     min_w = settings.joints.min_limb_weight
     seconds = dict.fromkeys(STEP_STAGES, 0.0)
     steps: list[StepTiming] = []
@@ -252,14 +281,19 @@ def run_icp(
         # neighbours are going, not where they were (a whole-body motion is not held back by the bands)
         R_own, t_own = fit_rigid(m_meas + m_hold)
         goal = T @ _as_transforms(R_own, t_own)
+        root_weight = settings.joints.root_band_weight
         x_b, p_b, w_b = band_rows(
             tables.bands, T, measured_per_limb, k_art, settings.joints.min_limb_weight, settings.joints.band_target,
-            goal,
+            goal, root_weight,
         )  # fmt: skip
         m_posture = 0.0
         if posture_limb.size and settings.joints.posture_weight > 0:
             wanted = np.zeros((L, 4, 4))
-            wanted[has_parent] = goal[parent_rows] @ start_rel
+            carried = goal[parent_rows] @ start_rel
+            on_parent = np.einsum("pij,jp->pi", goal[parent_rows], joint_parent)
+            gap = on_parent - np.einsum("pij,jp->pi", carried, joint_child)
+            carried[:, :3, 3] += np.where(hinged, gap[:, :3], 0.0)
+            wanted[has_parent] = carried
             wanted[~has_parent] = T[~has_parent]
             D = invert(T) @ wanted  # the wanted pose in the current limb frame
             li = tables.hold_limb[posture_limb]

@@ -70,6 +70,9 @@ class Joints:
     hold_weight: float
     posture_weight: float
     floor_weight: float
+    # "own" (paper: a limb's band rows scale with its own measured weight) | "weaker": the root's rows with
+    # the smaller of its and the neighbour's (a hidden arm's guessed place does not turn the torso)
+    root_band_weight: str = "own"
 
     @property
     def artificial_per_measured(self) -> float:

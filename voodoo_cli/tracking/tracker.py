@@ -52,6 +52,10 @@ _BOW_MARGIN = 0.1  # a bowed initialisation hypothesis must score this much (rel
 _POSTURE_MARGIN = 0.05  # an arm posture hypothesis must score this much (relative) better than the arm down
 _SHIFT_FACTOR = 3  # this many times search.min_unexplained unexplained points: the whole body is tried shifted
 _MAX_SHIFT_M = 0.4  # ... toward them by at most this much (a person gliding 5 m/s: 0.4 m a frame at 15 Hz)
+# the support at the frame's start (the prediction) collapsed: below this times the recent median (a 0.42 m
+# jump of a walking person: 0.06 of 0.70; a quick sidestep out of the view, 2.5 m/s: 0.32 of 0.85)
+_START_COLLAPSE_RATIO = 0.25
+_START_CHECK_BELOW = 0.85  # ... looked at only when the fitted support fell below this times that median (0.73)
 _SEARCH_CLUSTER_POINTS = 600  # the person's points a limb search scores with (as many as the initialisation's)
 
 
@@ -72,6 +76,9 @@ class Tracker:
         clock: Callable[[], float] = time.perf_counter,
     ) -> None:
         self.settings = settings
+        # initialisation fits the paper's bands (`joints.root_band_weight` "own"): a model started off the
+        # person is dragged onto it by its limbs; tracking keeps the configured weight
+        self._init_settings = replace(settings, joints=replace(settings.joints, root_band_weight="own"))
         self.up_fixed = np.asarray(up_fixed, dtype=float) / np.linalg.norm(up_fixed)
         self.clock = clock
         self._base_body = body  # as given: every (re)initialisation scales this one to the person
@@ -175,9 +182,8 @@ class Tracker:
             self._floor_contact = self._floor if seen else None
         frame, counts, seconds = self.prepare_frame(points, weights, measurements, start)
 
-        result = run_icp(
-            start, frame, self.tables, s, s.icp.init_steps if initialising else s.icp.max_steps, self.clock
-        )
+        result = run_icp(start, frame, self.tables, self._init_settings if initialising else s,
+                         s.icp.init_steps if initialising else s.icp.max_steps, self.clock)  # fmt: skip
         poses = result.limb2fixed
         support = self._support(points, poses)
         in_view = 1.0 if self.last_fit is None else self.last_fit.in_view
@@ -186,7 +192,10 @@ class Tracker:
             bad = result.n_rays == 0
         status = self._update_status(bad, initialising, reinit)
         if status == "tracking" and not initialising and (
-            self._implausible_jump(int(stamp_ns), poses) or self._support_collapsed(support, counts[0])
+            self._implausible_jump(int(stamp_ns), poses)
+            or self._support_collapsed(support, counts[0])
+            or (self._support_dropped(support)
+                and self._support_collapsed(self._start_support(points, start), counts[0], _START_COLLAPSE_RATIO))
         ):
             # no person moves like that between two frames, and a person does not vanish from under a model
             # that fitted well a frame ago: the person jumped in the data or the model was carried off; lose
@@ -360,7 +369,8 @@ class Tracker:
 
         def try_starts(candidates: list[np.ndarray]) -> None:
             for start in candidates:
-                fit, score = self._fit_hypothesis(start, points, weights, measurements, cluster, view, steps)
+                fit, score = self._fit_hypothesis(start, points, weights, measurements, cluster, view, steps,
+                                                  self._init_settings)  # fmt: skip
                 fitted.append(fit)
                 scores.append(score)
 
@@ -460,7 +470,7 @@ class Tracker:
             for name in ARM_POSTURES:
                 start = pose_arm(self.body, poses, side, name)
                 fits.append(self._fit_hypothesis(start, points, weights, measurements, cluster, view,
-                                                 s.init.hypothesis_steps))  # fmt: skip
+                                                 s.init.hypothesis_steps, self._init_settings))  # fmt: skip
             conservative = [fits[0]] + [f for f, n in zip(fits[1:], ARM_POSTURES) if n == "down"]
             plain = min(conservative, key=lambda f: f[1].total_m)
             best = min(fits, key=lambda f: f[1].total_m)
@@ -683,11 +693,12 @@ class Tracker:
                          self._field)  # fmt: skip
 
     def _fit_hypothesis(self, start: np.ndarray, points: np.ndarray, weights: np.ndarray,
-                        measurements: Measurements, cluster: np.ndarray, view: ViewGrid, steps: int):
+                        measurements: Measurements, cluster: np.ndarray, view: ViewGrid, steps: int,
+                        settings: TrackerSettings | None = None):
         """A hypothesis (L, 4, 4) fitted by `steps` ICP steps (`_hypothesis_frame`) and scored (`_score`):
         (poses (L, 4, 4), FitScore)."""
         frame = self._hypothesis_frame(points, weights, measurements, start)
-        fit = run_icp(start, frame, self.tables, self.settings, steps, self.clock).limb2fixed
+        fit = run_icp(start, frame, self.tables, settings or self.settings, steps, self.clock).limb2fixed
         return fit, self._score(cluster, view, fit)
 
     def _hypothesis_frame(self, points: np.ndarray, weights: np.ndarray, measurements: Measurements,
@@ -707,31 +718,47 @@ class Tracker:
         origin = measurements.viewpoint_xyz if measurements.viewpoint_xyz is not None else self._viewpoint
         return FieldOfView.of_points(xyz, horizontal_basis(self.up_fixed), origin) if xyz.size else None
 
-    def _support_collapsed(self, support: float, n_body_box: int) -> bool:
+    def _support_collapsed(self, support: float, n_body_box: int, ratio: float | None = None) -> bool:
         """The support fell below `loss.min_support` and below `loss.collapse_ratio` times the median of the
         last good frames' (a jump of the person, or of the model: 0.7 -> 0.2 in one frame; tracking through
         fast motion or partial occlusion loses at most about a third of it from one frame to the next),
         while the body box still holds `loss.min_points` points: the data is there, not where the model is.
-        (A frame without data, a dropout or the person gone, is left to the `loss.frames` count.)"""
+        (A frame without data, a dropout or the person gone, is left to the `loss.frames` count.) `ratio`
+        replaces `loss.collapse_ratio` (the check at the frame's start poses, `_START_COLLAPSE_RATIO`)."""
         loss = self.settings.loss
         if loss.collapse_ratio <= 0 or not self._recent_support or n_body_box < loss.min_points:
             return False
-        return bool(support < loss.min_support and support < loss.collapse_ratio * np.median(self._recent_support))
+        ratio = loss.collapse_ratio if ratio is None else ratio
+        return bool(support < loss.min_support and support < ratio * np.median(self._recent_support))
 
     def _support(self, points: np.ndarray, poses: np.ndarray) -> float:
         """Fraction of the model's visible surface that the sensor saw where the model is (0..1).
 
         Low when the person left (the model stands on nothing), jumped away or walked out of the view.
-        Looks at the points (3, N) in the body box at the final poses only.
+        Looks at the points (3, N) in the body box at the final poses (also kept as `last_fit`).
         """
+        self.last_fit = self._support_fit(points, poses)
+        return 0.0 if self.last_fit is None else self.last_fit.support
+
+    def _support_dropped(self, support: float) -> bool:
+        """The fitted support is below `_START_CHECK_BELOW` times the recent median: worth the start check
+        (about 0.8 ms, 6 % of a frame; most frames keep their support)."""
+        return bool(self._recent_support and support < _START_CHECK_BELOW * np.median(self._recent_support))
+
+    def _start_support(self, points: np.ndarray, start: np.ndarray) -> float:
+        """`_support` at the frame's start poses (L, 4, 4), the prediction: a person who jumped is no longer
+        under it, though the ICP may carry the model half-way after them onto a fit that still touches
+        them (the walk's 0.42 m diagonal jump: support 0.84 before, 0.51 after the fit, 0.06 at the start)."""
+        fit = self._support_fit(points, start)
+        return 0.0 if fit is None else fit.support
+
+    def _support_fit(self, points: np.ndarray, poses: np.ndarray):
+        """The FitScore behind `_support` at the poses (L, 4, 4); None without points in the body box."""
         s = self.settings
         near = points[:, body_box_mask(points, poses, self.tables.params, s.body_box.enlargement_m)]
         if near.shape[1] == 0:
-            self.last_fit = None
-            return 0.0
-        view = ViewGrid(near, horizontal_basis(self.up_fixed))
-        self.last_fit = self._score(np.zeros((3, 0)), view, poses)
-        return self.last_fit.support
+            return None
+        return self._score(np.zeros((3, 0)), ViewGrid(near, horizontal_basis(self.up_fixed)), poses)
 
     def _yaw_of(self, limb2fixed: np.ndarray, facing2fixed: np.ndarray) -> float:
         """Heading (rad, about up) of a root pose relative to a body frame facing the sensor."""
