@@ -320,7 +320,9 @@ def _frame_list(ctx: click.Context, param: click.Parameter, value: str | None) -
 @click.option("--video", type=click.Path(path_type=Path), default=None,
               help="Also write the chosen frames as a video (.mp4 or .gif).")
 @click.option("--points", is_flag=True, help="Draw the depth/laser points, coloured by the limb they lie on.")
-@click.option("--rays", is_flag=True, help="Draw the 2D features (skin blobs, keypoints) and model feature points.")
+@click.option("--rays", is_flag=True,
+              help="Draw the 2D features the tracker got (depth-gated skin blobs, keypoints), the model "
+              "feature points and which feature pulled on which.")
 @click.option("--depth", is_flag=True, help="Add a colourised depth image with the model drawn over it.")
 def render_command(poses: Path, log: Path, out: Path, frames: list[int] | None, every: int | None,
                    video: Path | None, points: bool, rays: bool, depth: bool) -> None:

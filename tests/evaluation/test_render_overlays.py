@@ -19,7 +19,7 @@ from voodoo_eval_testlib import (
 )
 
 from voodoo_cli.errors import ConfigError
-from voodoo_cli.evaluation.overlay import Camera, assign_points_to_limbs, project_points
+from voodoo_cli.evaluation.overlay import Camera, assign_points_to_limbs, draw_features, project_points
 from voodoo_cli.evaluation.render import RenderOptions, render
 from voodoo_cli.ingest.types import CameraIntrinsics
 
@@ -51,6 +51,38 @@ def test_project_points_pinhole_and_behind():
     moved[0, 3] = 1.0
     uv2, _ = project_points(np.array([[0.3, -0.2, 2.0]]), Camera(camera.intrinsics, moved))
     assert uv2[0] == pytest.approx([160 + 200 * (0.3 - 1.0) / 2.0, 120 - 200 * 0.1])
+
+
+def test_feature_lines_join_only_the_rays_the_tracker_associated():
+    """A line runs from a feature's centre to the model point it pulled on (`links`); a centre the
+    tracker gated out gets its cross and no line (before, every blob was joined to the nearest point)."""
+    camera = Camera(CameraIntrinsics(320, 240, K_TEST, np.zeros(5)), np.eye(4))
+    image = np.zeros((240, 320, 3), np.uint8)
+    hand = np.array([0.0, 0.0, 2.0])  # projects to the image centre (160, 120)
+    centres = np.array([[60.0, 120.0], [260.0, 120.0]])  # both 100 px from it, left and right
+    draw_features(image, centres, [], {"l_hand": hand}, camera, [(0, "l_hand")])
+    lit = image.any(axis=2)
+    assert lit[120, 80:140].all()  # the linked centre's line
+    assert not lit[120, 180:240].any()  # none to the gated one
+    assert lit[118:123, 255:266].any()  # whose cross is drawn
+
+
+@pytest.mark.skipif(not REAL.is_file(), reason="../shared/data/real/tue_hero_rgbd_person.mcap is absent")
+def test_rays_are_the_trackers_blobs_on_the_real_log(tmp_path):
+    """The real log's hall has skin-coloured wooden walls and beams several metres behind the man: the
+    colour alone finds blobs on them, the tracker's depth gate does not, and `--rays` draws what the
+    tracker got: nothing above the man's head."""
+    from voodoo_cli.ingest import open_log
+    from voodoo_cli.sensors import detect_skin_blobs, frame_skin_blobs, load_sensor_settings
+
+    with open_log(REAL) as reader:
+        frame = list(reader.frames())[1]  # hands on hips; his face is at v = 81
+    settings = load_sensor_settings()
+    colour_only = detect_skin_blobs(frame.color.image_rgb, settings)
+    gated = frame_skin_blobs(frame, settings, frozenset({"tof", "camera"}))
+    assert sum(b.centroid_uv[1] < 70 for b in colour_only) >= 2  # the ceiling's beams
+    assert gated and all(b.centroid_uv[1] > 70 for b in gated)
+    assert len(gated) < len(colour_only)
 
 
 def test_points_are_assigned_to_the_limb_they_lie_on(tmp_path):

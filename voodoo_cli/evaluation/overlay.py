@@ -237,33 +237,37 @@ def draw_points(
 
 def draw_features(
     image: np.ndarray,
-    blobs_uv: np.ndarray,
+    centres_uv: np.ndarray,
     blob_boxes: list[tuple[int, int, int, int]],
     features_fixed: dict[str, np.ndarray],
     camera: Camera,
+    links: list[tuple[int, str]] = (),
 ) -> None:
-    """2D features (paper section 5.1, Fig. 6): skin blobs (box and centre) or keypoints (centre only,
-    empty box) and the model's feature reference points (face, hands) they pull on, each blob joined
-    to the nearest projected reference point. Rays through the camera centre project to points."""
+    """2D features (paper section 5.1, Fig. 6): skin blobs (box and centre) and keypoints (centre), the
+    model's feature reference points (face, hands; diamonds), and a line from each feature to the
+    reference point it pulled on (`links`: centre index, feature name); a centre without a line pulled
+    on nothing (gated out). Rays through the camera centre project to points."""
     import cv2
 
     for x, y, bw, bh in blob_boxes:
         if bw > 0 and bh > 0:
             cv2.rectangle(image, (int(x), int(y)), (int(x + bw), int(y + bh)), FEATURE_BGR, 1)
-    names = list(features_fixed)
-    feature_uv = np.zeros((0, 2))
-    if names:
-        feature_uv, in_front = project_points(np.array([features_fixed[n] for n in names]), camera)
-        feature_uv = feature_uv[in_front & np.isfinite(feature_uv).all(axis=1)]
-        feature_uv = feature_uv[[_finite_pixels(p, image.shape) for p in feature_uv]] if len(feature_uv) else feature_uv
-    for p in feature_uv:
+    feature_uv: dict[str, np.ndarray] = {}
+    if features_fixed:
+        names = list(features_fixed)
+        uv, in_front = project_points(np.array([features_fixed[n] for n in names]), camera)
+        feature_uv = {n: p for n, p, ok in zip(names, uv, in_front)
+                      if ok and np.isfinite(p).all() and _finite_pixels(p, image.shape)}  # fmt: skip
+    for p in feature_uv.values():
         cv2.drawMarker(image, tuple(int(v) for v in np.rint(p)), FEATURE_BGR, cv2.MARKER_DIAMOND, 12, 2)
-    for c in np.asarray(blobs_uv, dtype=float).reshape(-1, 2):
-        centre = tuple(int(v) for v in np.rint(c))
-        cv2.drawMarker(image, centre, FEATURE_BGR, cv2.MARKER_CROSS, 14, 2)
-        if len(feature_uv):
-            nearest = feature_uv[np.argmin(np.linalg.norm(feature_uv - c, axis=1))]
-            cv2.line(image, centre, tuple(int(v) for v in np.rint(nearest)), FEATURE_BGR, 1, cv2.LINE_AA)
+    centres = np.asarray(centres_uv, dtype=float).reshape(-1, 2)
+    for c in centres:
+        if np.isfinite(c).all() and _finite_pixels(c, image.shape):
+            cv2.drawMarker(image, tuple(int(v) for v in np.rint(c)), FEATURE_BGR, cv2.MARKER_CROSS, 14, 2)
+    for i, name in links:
+        if 0 <= i < len(centres) and name in feature_uv and np.isfinite(centres[i]).all():
+            start = tuple(int(v) for v in np.rint(centres[i]))
+            cv2.line(image, start, tuple(int(v) for v in np.rint(feature_uv[name])), FEATURE_BGR, 1, cv2.LINE_AA)
 
 
 def colourise_depth(depth_m: np.ndarray) -> np.ndarray:

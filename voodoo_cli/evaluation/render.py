@@ -33,6 +33,7 @@ from voodoo_cli.evaluation.overlay import (
     draw_model,
     draw_points,
     limb_colour,
+    project_points,
 )
 from voodoo_cli.ingest.types import DepthObservation, Frame
 from voodoo_cli.outputs.atomic import atomic_output
@@ -104,26 +105,80 @@ def _feature_points(pose: PoseFrame, header: dict[str, Any]) -> dict[str, np.nda
     return out
 
 
-class _Blobs:
-    """Skin-colour blobs from voodoo_cli.sensors, if that part is installed; else nothing (noted once)."""
+@dataclass(frozen=True)
+class FeatureOverlay:
+    """What one frame's 2D features were to the tracker: each ray's image point `centres_uv` (R, 2) (skin
+    blobs, then recorded keypoints), the skin blobs' boxes, and `links` (ray index, feature name): which
+    model feature point each ray pulled on at the frame's final pose."""
 
-    def __init__(self) -> None:
+    centres_uv: np.ndarray
+    boxes: list[tuple[int, int, int, int]]
+    links: list[tuple[int, str]]
+
+
+class _Features:
+    """The 2D features as the tracker got them, from the poses header's sensor settings, fused sensors,
+    body model and tracker settings: the depth-gated skin blobs and the recorded keypoints as rays
+    (`voodoo_cli.sensors`), associated with the model's face and hands as the ICP does
+    (`tracking.features.associate_rays`). Nothing is drawn (noted once) when that part is missing."""
+
+    def __init__(self, header: dict[str, Any]) -> None:
         self.note: str | None = None
-        self._detect = None
-        self._settings = None
+        self._ready = False
         try:
-            from voodoo_cli.sensors import detect_skin_blobs, load_sensor_settings
+            from voodoo_cli.model import load_body_model
+            from voodoo_cli.model.io import body_from_json
+            from voodoo_cli.sensors import DEFAULT_SENSORS, load_sensor_settings
+            from voodoo_cli.tracking import load_settings
+            from voodoo_cli.tracking.features import feature_table
 
-            self._detect = detect_skin_blobs
-            self._settings = load_sensor_settings()
-        except Exception as exc:  # the overlay is optional: a missing or broken detector must not stop rendering
-            self.note = f"skin-colour blobs not drawn ({type(exc).__name__}: {exc})"
+            try:  # the run's own settings, body and sensors where the header has them
+                self._sensor_settings = load_sensor_settings(overrides=header.get("sensor_settings") or None)
+            except Exception:  # (an older or a hand-written header)
+                self._sensor_settings = load_sensor_settings()
+            fused = (header.get("run") or {}).get("sensors_fused")
+            self._sensors = frozenset(fused) if fused else DEFAULT_SENSORS
+            try:
+                self._body = body_from_json(header["body_model"])
+            except Exception:
+                self._body = load_body_model()
+            features = (header.get("tracker_settings") or {}).get("features") or {}
+            defaults = load_settings().features
+            self._gate_m = float(features.get("gate_m", defaults.gate_m))
+            self._table = feature_table(self._body, float(features.get("face_weight", defaults.face_weight)),
+                                        float(features.get("hand_weight", defaults.hand_weight)))  # fmt: skip
+            self._ready = True
+        except Exception as exc:  # the overlay is optional: a missing or broken part must not stop rendering
+            self.note = f"2D features not drawn ({type(exc).__name__}: {exc})"
 
-    def __call__(self, image_rgb: np.ndarray) -> tuple[np.ndarray, list[tuple[int, int, int, int]]]:
-        if self._detect is None:
-            return np.zeros((0, 2)), []
-        blobs = self._detect(image_rgb, self._settings)
-        return np.array([b.centroid_uv for b in blobs], dtype=float).reshape(-1, 2), [b.bbox_xywh for b in blobs]
+    def __call__(self, frame: Frame, pose: PoseFrame, camera: Camera) -> FeatureOverlay:
+        empty = FeatureOverlay(np.zeros((0, 2)), [], [])
+        if not self._ready:
+            return empty
+        from voodoo_cli.sensors import build_measurements, frame_skin_blobs
+        from voodoo_cli.tracking.features import associate_rays
+
+        m = build_measurements(frame, self._sensor_settings, self._sensors)
+        origins, dirs = np.asarray(m.ray_origins_xyz, float), np.asarray(m.ray_directions_xyz, float)
+        if not len(origins):
+            return empty
+        ranges = np.asarray(m.ray_ranges_m, float)
+        # a ray's image point: where it meets its blob's measured range (any point of it, for the camera's own)
+        along = np.where(np.isfinite(ranges), ranges, 2.0)
+        uv, _ = project_points(origins + along[:, None] * dirs, camera)
+        skin = [b.bbox_xywh for b in frame_skin_blobs(frame, self._sensor_settings, self._sensors)]
+        links: list[tuple[int, str]] = []
+        try:
+            ref = np.array([pose.limb2fixed[self._body.limb_names[li]][:3, :3] @ p
+                            + pose.limb2fixed[self._body.limb_names[li]][:3, 3]
+                            for li, p in zip(self._table.limb, self._table.point_limb.T)])  # fmt: skip
+            kept, feat, _ = associate_rays(self._table, ref, origins, dirs, m.ray_features,
+                                           np.asarray(m.ray_weights, float), self._gate_m, ranges,
+                                           m.range_tolerance_m)  # fmt: skip
+            links = [(int(r), self._table.names[int(f)]) for r, f in zip(kept, feat)]
+        except (KeyError, IndexError, ValueError):  # a pose without the body's limbs: rays without links
+            links = []
+        return FeatureOverlay(uv, skin, links)
 
 
 def _panel(
@@ -133,7 +188,7 @@ def _panel(
     pose: PoseFrame,
     header: dict[str, Any],
     options: RenderOptions,
-    blobs: tuple[np.ndarray, list] | None,
+    features: FeatureOverlay | None,
 ) -> np.ndarray:
     image = base_bgr.copy()
     limbs = pose.record["limbs"]
@@ -150,9 +205,9 @@ def _panel(
         for laser in frame.lasers:
             colours = np.tile(np.array(LASER_BGR, np.uint8), (laser.points_fixed_xyz.shape[0], 1))
             draw_points(image, laser.points_fixed_xyz, camera, colours)
-    if options.rays and blobs is not None:
-        uv, boxes = blobs
-        draw_features(image, uv, boxes, _feature_points(pose, header), camera)
+    if options.rays and features is not None:
+        draw_features(image, features.centres_uv, features.boxes, _feature_points(pose, header), camera,
+                      features.links)  # fmt: skip
     return image
 
 
@@ -161,7 +216,7 @@ def compose_picture(
     pose: PoseFrame,
     header: dict[str, Any],
     options: RenderOptions,
-    blob_detector: _Blobs | None = None,
+    feature_source: _Features | None = None,
     label: str | None = None,
 ) -> np.ndarray | None:
     """The BGR picture of one frame: colour panel (and depth panel), model and overlays drawn, `label`
@@ -173,14 +228,11 @@ def compose_picture(
     if frame.color is not None:
         colour = frame.color
         base = cv2.cvtColor(np.ascontiguousarray(colour.image_rgb), cv2.COLOR_RGB2BGR)
-        blobs = None
+        camera = Camera(colour.intrinsics, colour.camera2fixed)
+        features = None
         if options.rays:
-            blobs = blob_detector(colour.image_rgb) if blob_detector is not None else (np.zeros((0, 2)), [])
-            keypoints = [k for k in frame.keypoints if k.intrinsics.width == colour.intrinsics.width]
-            if keypoints:
-                uv = np.array([k.uv for k in keypoints], dtype=float)
-                blobs = (np.vstack([blobs[0], uv]), blobs[1])
-        panels.append(_panel(base, Camera(colour.intrinsics, colour.camera2fixed), frame, pose, header, options, blobs))
+            features = (feature_source or _Features(header))(frame, pose, camera)
+        panels.append(_panel(base, camera, frame, pose, header, options, features))
     depth = frame.depth
     if (options.depth or not panels) and depth.intrinsics is not None:
         depth_m = depth_image(depth)
@@ -342,7 +394,7 @@ def render(
     stem = Path(poses_path).name.removesuffix(".poses.jsonl").removesuffix(".jsonl")
 
     sink = _VideoSink(video_path, fps) if video_path is not None else None
-    blob_detector = _Blobs() if options.rays else None
+    feature_source = _Features(poses.header) if options.rays else None
     pictures: list[str] = []
     done: set[int] = set()
     notes: list[str] = []
@@ -360,7 +412,7 @@ def render(
                 f"frame {pose.index}  t={(pose.t_ns - int(pose_t[0])) / 1e9:.2f} s  {pose.status}"
                 f"  ICP {pose.record.get('icp_steps', '?')}"
             )
-            picture = compose_picture(frame, pose, poses.header, options, blob_detector, label)
+            picture = compose_picture(frame, pose, poses.header, options, feature_source, label)
             done.add(hit)
             if picture is None:
                 no_camera += 1
@@ -377,8 +429,8 @@ def render(
             sink.close(ok and sink.size is not None)
     if no_camera:
         notes.append(f"{no_camera} frames had no colour image and no calibrated depth image to draw on")
-    if blob_detector is not None and blob_detector.note:
-        notes.append(blob_detector.note)
+    if feature_source is not None and feature_source.note:
+        notes.append(feature_source.note)
     rendered = len(done) - no_camera
     if rendered == 0:
         raise InputError(

@@ -5,6 +5,7 @@ Public API::
     settings = load_sensor_settings(path=None, overrides=None)   # shipped defaults + file + overrides
     m = build_measurements(frame, settings, sensors=frozenset({"tof", "camera", "laser"}))
     blobs = detect_skin_blobs(image_rgb, settings)                 # list[SkinBlob], largest first
+    blobs = frame_skin_blobs(frame, settings, sensors)             # the same, depth-gated as the tracker gets them
     origins, directions = pixels_to_rays(uv, intrinsics, camera2fixed)
 
 OpenCV is imported inside the functions that need it. See docs/sensors.md.
@@ -14,6 +15,7 @@ from voodoo_cli.sensors.measurements import (
     ALL_SENSORS,
     DEFAULT_SENSORS,
     build_measurements,
+    frame_skin_blobs,
     parse_sensor_selection,
 )
 from voodoo_cli.sensors.rays import pixels_to_rays
@@ -31,6 +33,7 @@ __all__ = [
     "build_measurements",
     "default_settings_document",
     "detect_skin_blobs",
+    "frame_skin_blobs",
     "load_sensor_settings",
     "parse_sensor_selection",
     "pixels_to_rays",

@@ -29,10 +29,10 @@ from voodoo_cli.sensors.depth import (
 )
 from voodoo_cli.sensors.rays import pixels_to_rays
 from voodoo_cli.sensors.settings import SensorSettings
-from voodoo_cli.sensors.skin import detect_skin_blobs
+from voodoo_cli.sensors.skin import SkinBlob, detect_skin_blobs
 from voodoo_cli.sensors.types import Measurements
 
-__all__ = ["ALL_SENSORS", "DEFAULT_SENSORS", "build_measurements", "parse_sensor_selection"]
+__all__ = ["ALL_SENSORS", "DEFAULT_SENSORS", "build_measurements", "frame_skin_blobs", "parse_sensor_selection"]
 
 DEFAULT_SENSORS: frozenset[str] = frozenset({"tof", "camera", "laser"})
 ALL_SENSORS: frozenset[str] = DEFAULT_SENSORS | {"skin", "keypoints"}
@@ -81,6 +81,29 @@ def _keypoint_rays(
         uv = np.array([kept[i].uv for i in members], dtype=np.float64)
         origins[members], directions[members] = pixels_to_rays(uv, first.intrinsics, first.camera2fixed)
     return origins, directions, weights, tuple(k.label for k in kept), counts
+
+
+def frame_skin_blobs(frame: Frame, settings: SensorSettings, sensors: frozenset[str]) -> list[SkinBlob]:
+    """The skin-colour blobs of the frame's colour image as the tracker gets them (largest first): gated by
+    the depth when it is fused ("tof" in `sensors`), a separate depth camera's image projected into the
+    colour camera first. [] without a colour image or with skin detection off."""
+    color = frame.color
+    if color is None or not settings.skin.enabled:
+        return []
+    gate = settings.skin.depth_gate
+    skin_settings = settings.skin
+    # Depth gates the segmentation only when depth is fused too: "--sensors camera" stays
+    # the paper's purely 2D experiment (section 7, Fig. 6 row 3).
+    use_gate = gate.enabled and "tof" in sensors
+    depth_m = registered_depth_image(frame.depth, color) if use_gate else None
+    if use_gate and depth_m is None and gate.project_unregistered and frame.depth.points_fixed_xyz.size:
+        # A separate depth camera sees another field of view: what it does not see stays skin.
+        # the two cameras are not triggered together: a hand moves between the captures
+        motion_m = gate.max_speed_m_s * abs(color.stamp_ns - frame.depth.stamp_ns) * 1e-9
+        depth_m = projected_depth_image(frame.depth, color, motion_m)
+        lenient = dataclasses.replace(gate, drop_unknown=False)
+        skin_settings = dataclasses.replace(skin_settings, depth_gate=lenient)
+    return detect_skin_blobs(color.image_rgb, skin_settings, depth_m)
 
 
 def build_measurements(
@@ -149,20 +172,7 @@ def build_measurements(
         n_skin = 0
         color = frame.color
         if color is not None and settings.skin.enabled:
-            gate = settings.skin.depth_gate
-            skin_settings = settings.skin
-            # Depth gates the segmentation only when depth is fused too: "--sensors camera" stays
-            # the paper's purely 2D experiment (section 7, Fig. 6 row 3).
-            use_gate = gate.enabled and "tof" in sensors
-            depth_m = registered_depth_image(frame.depth, color) if use_gate else None
-            if use_gate and depth_m is None and gate.project_unregistered and frame.depth.points_fixed_xyz.size:
-                # A separate depth camera sees another field of view: what it does not see stays skin.
-                # the two cameras are not triggered together: a hand moves between the captures
-                motion_m = gate.max_speed_m_s * abs(color.stamp_ns - frame.depth.stamp_ns) * 1e-9
-                depth_m = projected_depth_image(frame.depth, color, motion_m)
-                lenient = dataclasses.replace(gate, drop_unknown=False)
-                skin_settings = dataclasses.replace(skin_settings, depth_gate=lenient)
-            blobs = detect_skin_blobs(color.image_rgb, skin_settings, depth_m)
+            blobs = frame_skin_blobs(frame, settings, sensors)
             if blobs:
                 # each blob's centroid, then the middle of its top edge (pixel centres: the top row's is y + 0)
                 tops = [(b.centroid_uv[0], float(b.bbox_xywh[1])) for b in blobs]
