@@ -158,7 +158,8 @@ class _Features:
         from voodoo_cli.sensors import build_measurements, frame_skin_blobs
         from voodoo_cli.tracking.features import associate_rays
 
-        m = build_measurements(frame, self._sensor_settings, self._sensors)
+        blobs = frame_skin_blobs(frame, self._sensor_settings, self._sensors)
+        m = build_measurements(frame, self._sensor_settings, self._sensors, skin_blobs=blobs)
         origins, dirs = np.asarray(m.ray_origins_xyz, float), np.asarray(m.ray_directions_xyz, float)
         if not len(origins):
             return empty
@@ -166,19 +167,17 @@ class _Features:
         # a ray's image point: where it meets its blob's measured range (any point of it, for the camera's own)
         along = np.where(np.isfinite(ranges), ranges, 2.0)
         uv, _ = project_points(origins + along[:, None] * dirs, camera)
-        skin = [b.bbox_xywh for b in frame_skin_blobs(frame, self._sensor_settings, self._sensors)]
         links: list[tuple[int, str]] = []
         try:
-            ref = np.array([pose.limb2fixed[self._body.limb_names[li]][:3, :3] @ p
-                            + pose.limb2fixed[self._body.limb_names[li]][:3, 3]
-                            for li, p in zip(self._table.limb, self._table.point_limb.T)])  # fmt: skip
+            T = np.stack([pose.limb2fixed[n] for n in self._body.limb_names])[self._table.limb]  # (F, 4, 4)
+            ref = np.einsum("fij,jf->fi", T[:, :3, :3], self._table.point_limb) + T[:, :3, 3]  # (F, 3)
             kept, feat, _ = associate_rays(self._table, ref, origins, dirs, m.ray_features,
                                            np.asarray(m.ray_weights, float), self._gate_m, ranges,
                                            m.range_tolerance_m)  # fmt: skip
             links = [(int(r), self._table.names[int(f)]) for r, f in zip(kept, feat)]
         except (KeyError, IndexError, ValueError):  # a pose without the body's limbs: rays without links
             links = []
-        return FeatureOverlay(uv, skin, links)
+        return FeatureOverlay(uv, [b.bbox_xywh for b in blobs], links)
 
 
 def _panel(

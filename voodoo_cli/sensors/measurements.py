@@ -107,9 +107,13 @@ def frame_skin_blobs(frame: Frame, settings: SensorSettings, sensors: frozenset[
 
 
 def build_measurements(
-    frame: Frame, settings: SensorSettings, sensors: frozenset[str] = DEFAULT_SENSORS
+    frame: Frame,
+    settings: SensorSettings,
+    sensors: frozenset[str] = DEFAULT_SENSORS,
+    skin_blobs: list[SkinBlob] | None = None,
 ) -> Measurements:
-    """All measurements of `frame` from the selected `sensors`, in the fixed frame.
+    """All measurements of `frame` from the selected `sensors`, in the fixed frame; `skin_blobs`: the
+    frame's `frame_skin_blobs`, when the caller has them already (found here otherwise).
 
     `counts` has "tof" (depth points, whether ToF or stereo) and "laser" when selected, and
     "skin", "face", "hand", "keypoint" (rays) when the camera is selected. `sensor_names` holds
@@ -172,7 +176,7 @@ def build_measurements(
         n_skin = 0
         color = frame.color
         if color is not None and settings.skin.enabled:
-            blobs = frame_skin_blobs(frame, settings, sensors)
+            blobs = frame_skin_blobs(frame, settings, sensors) if skin_blobs is None else skin_blobs
             if blobs:
                 # each blob's centroid, then the middle of its top edge (pixel centres: the top row's is y + 0)
                 tops = [(b.centroid_uv[0], float(b.bbox_xywh[1])) for b in blobs]

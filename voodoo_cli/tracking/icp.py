@@ -43,8 +43,8 @@ class BodyTables:
     hold_points: np.ndarray  # (3, H) points in their limb frame: model = data, tiny weight
     parent: np.ndarray  # (L,) index of each limb's parent limb, -1 for the root
     reach: np.ndarray  # (L,) farthest surface point from the limb origin (rotation -> displacement)
-    # (4, L) homogeneous: each limb's joint with its parent (the middle of that joint's band points) in the
-    # limb's own frame and in the parent's frame; a zero column for the root
+    # (4, L) homogeneous: each limb's joint with its parent (the joint's anchor) in the limb's own frame and
+    # in the parent's frame; a zero column for the root
     joint_in_limb: np.ndarray
     joint_in_parent: np.ndarray
     feet: np.ndarray = field(default_factory=lambda: np.zeros(0, np.intp))  # lower legs: their far end is a sole
@@ -66,13 +66,12 @@ def body_tables(body: BodyModel, settings: TrackerSettings) -> BodyTables:
     pts[:, 2, 1] = params[:, 1]
     pts[:, 3, 2] = params[:, 4]
     parent = np.array([-1 if b.parent is None else body.limb_names.index(b.parent) for b in body.limbs], np.intp)
-    bands = band_table(body)
-    joint_in_limb, joint_in_parent = _parent_joints(bands, parent)
+    joint_in_limb, joint_in_parent = _parent_joints(body)
     return BodyTables(
         names=body.limb_names,
         params=params,
         adjacency=body.adjacency(),
-        bands=bands,
+        bands=band_table(body),
         features=feature_table(body, settings.features.face_weight, settings.features.hand_weight),
         hold_limb=np.repeat(np.arange(L), 4),
         hold_points=np.ascontiguousarray(pts.reshape(-1, 3).T),
@@ -86,17 +85,16 @@ def body_tables(body: BodyModel, settings: TrackerSettings) -> BodyTables:
     )
 
 
-def _parent_joints(bands: BandTable, parent: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(4, L) homogeneous points: the middle of the band points joining each limb to its parent, in the
-    limb's frame and in the parent's (column of the root: zeros, as of a limb without such bands)."""
-    L = parent.size
-    in_limb, in_parent = np.zeros((4, L)), np.zeros((4, L))
-    for i in np.flatnonzero(parent >= 0):
-        rows = np.flatnonzero((bands.limb == i) & (bands.partner == parent[i]))
-        if rows.size:
-            in_limb[:3, i] = bands.model_limb[:, rows].mean(axis=1)
-            in_parent[:3, i] = bands.partner_limb[:, rows].mean(axis=1)
-            in_limb[3, i] = in_parent[3, i] = 1.0
+def _parent_joints(body: BodyModel) -> tuple[np.ndarray, np.ndarray]:
+    """(4, L) homogeneous points: each limb's joint with its parent (its anchor's origin, the middle of its
+    band points), in the limb's frame and in the parent's (zero columns for the root)."""
+    idx = body.limb_index()
+    in_limb, in_parent = np.zeros((4, len(body.limbs))), np.zeros((4, len(body.limbs)))
+    for j in body.joints:
+        child = idx[j.child_limb]
+        if body.limbs[child].parent == j.parent_limb:
+            in_limb[:, child] = j.anchor2child[:, 3]
+            in_parent[:, child] = j.anchor2parent[:, 3]
     return in_limb, in_parent
 
 
