@@ -99,6 +99,24 @@ def test_face_seen_wants_the_skin_to_reach_above_the_skull_base():
     assert face_seen(face, o, d, ("skin",), None, 0.12, 0.4, tops=top(0.07), skullbase_xyz=low_skull, **kw) is not None
 
 
+def test_face_seen_rejects_a_blob_reaching_far_above_its_centroid():
+    """A face merged with a skin-coloured poster behind the head reaches too far up to be a face alone."""
+    o, d = np.zeros((1, 3)), np.array([[1.0, 0.0, 0.0]])
+    face, up = np.array([2.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
+
+    def top(rise_m):
+        t = np.array([2.0, 0.0, rise_m])
+        return (t / np.linalg.norm(t))[None]
+
+    kw = dict(head_up=up, head_length_m=0.275)
+    # 0.65 head lengths (17.9 cm) is the most a face reaches above its centroid
+    assert face_seen(face, o, d, ("skin",), None, 0.12, 0.4, tops=top(0.17), **kw) is not None
+    assert face_seen(face, o, d, ("skin",), None, 0.12, 0.4, tops=top(0.19), **kw) is None
+    # a bigger head allows a bigger face
+    assert face_seen(face, o, d, ("skin",), None, 0.12, 0.4, tops=top(0.19), head_up=up,
+                     head_length_m=0.31) is not None  # fmt: skip
+
+
 def test_a_nape_blob_does_not_turn_a_model_facing_away(human):
     """The person faces away; the camera sees the skin of the nape below the hair (7 cm below the face point,
     its top 2 cm under the skull base): no reason to turn the model to face the camera."""
@@ -108,8 +126,11 @@ def test_a_nape_blob_does_not_turn_a_model_facing_away(human):
     poses = {n: away[i] for i, n in enumerate(human.limb_names)}
     nape = measurements(render(human, poses), **_face_ray(human, poses, top_m=-0.02, drop_m=0.07))
     assert not tracker._faces_away(away, nape)
-    face = measurements(render(human, poses), **_face_ray(human, poses, drop_m=0.07))
-    assert tracker._faces_away(away, face)  # the same blob reaching up to a hairline is a face
+    # a blob reaching up to a hairline is a face (its centroid 3 cm lower than the face point: 16.5 cm from
+    # there to its top edge, 0.6 head lengths; the nape's centroid 7 cm lower would make it a face merged
+    # with skin-coloured background, `test_face_seen_rejects_a_blob_reaching_far_above_its_centroid`)
+    face = measurements(render(human, poses), **_face_ray(human, poses, drop_m=0.03))
+    assert tracker._faces_away(away, face)
 
 
 def test_a_face_seen_while_tracking_turns_a_model_fitted_back_to_front(human):

@@ -47,6 +47,12 @@ FACE_TOP_HEAD_LENGTHS = 0.24
 # a camera sees of a head turned away (the nape, an ear past the hair) is a small blob, 3-4 cm from its
 # centroid to its top. At least this share of the head limb's length (5.5 cm of the default 27.5).
 FACE_EXTENT_HEAD_LENGTHS = 0.2
+# ... but not much more than a face's: a skin-coloured wall or poster behind the head joins the face's blob
+# where the depth gate has grown the head's depth over it (the colour and depth captures apart in time), and
+# such a blob reached 0.69-0.89 head lengths above its centroid (walk-B's poster, meredith_walk_across-N)
+# where faces seen from the front reach 0.31-0.49, at most 0.64 over 9 logs; the merged blob is no evidence
+# of where the face is, and it turned correctly tracked walkers around.
+FACE_MAX_EXTENT_HEAD_LENGTHS = 0.65
 
 
 def face_seen(
@@ -70,8 +76,9 @@ def face_seen(
     With the head's axis `head_up` (3,, unit), `head_length_m` and `tops` (M, 3), the directions through
     the blobs' top edges, the top edge (at the blob's measured range, else at the face point's distance)
     must lie `FACE_TOP_HEAD_LENGTHS` head lengths above `skullbase_xyz` (3,; None: the face point) along
-    that axis, and `FACE_EXTENT_HEAD_LENGTHS` from the blob's centroid: a nape or an ear seen past a head
-    turned away is skin too, below the hair and small."""
+    that axis, and `FACE_EXTENT_HEAD_LENGTHS` to `FACE_MAX_EXTENT_HEAD_LENGTHS` from the blob's centroid: a
+    nape or an ear seen past a head turned away is skin too, below the hair and small, and a blob reaching
+    further up is a face merged with skin-coloured background."""
     rows = np.array([f in ("skin", "face") for f in features], dtype=bool)
     if not rows.any():
         return None
@@ -91,6 +98,7 @@ def face_seen(
         ok &= rise >= FACE_TOP_HEAD_LENGTHS * head_length_m
         extent = np.linalg.norm(top - (o + depth[:, None] * d), axis=1)  # (M',) centroid to top edge
         ok &= extent >= FACE_EXTENT_HEAD_LENGTHS * head_length_m
+        ok &= extent <= FACE_MAX_EXTENT_HEAD_LENGTHS * head_length_m
     if not ok.any():
         return None
     return o[int(np.argmin(np.where(ok, dist, np.inf)))]
