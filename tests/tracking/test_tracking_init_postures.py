@@ -69,15 +69,20 @@ def test_face_seen_needs_a_skin_ray_near_the_face_at_an_agreeing_range():
     assert face_seen(face, o, d, ("l_hand",), None, 0.12, 0.4) is None  # a labelled hand is no face
 
 
-def test_face_seen_wants_the_skin_to_reach_above_the_skull_base():
-    """A face's skin reaches up to the hairline; the nape seen past a head turned away stops below the hair."""
-    o, d = np.zeros((1, 3)), np.array([[1.0, 0.0, 0.0]])
-    face, up = np.array([2.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
+def _blob_on_the_x_axis():
+    """A camera at the origin looking along x at a face 2 m away: ray origins, directions (1, 3), the face point
+    and the head's axis (3,), and `top(rise_m)`, the direction (1, 3) through a blob top edge `rise_m` over it."""
 
     def top(rise_m):
         t = np.array([2.0, 0.0, rise_m])
         return (t / np.linalg.norm(t))[None]
 
+    return np.zeros((1, 3)), np.array([[1.0, 0.0, 0.0]]), np.array([2.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0]), top
+
+
+def test_face_seen_wants_the_skin_to_reach_above_the_skull_base():
+    """A face's skin reaches up to the hairline; the nape seen past a head turned away stops below the hair."""
+    o, d, face, up, top = _blob_on_the_x_axis()
     kw = dict(head_up=up, head_length_m=0.275)
     assert face_seen(face, o, d, ("skin",), np.array([1.95]), 0.12, 0.4, tops=top(0.11), **kw) is not None
     assert face_seen(face, o, d, ("skin",), np.array([1.95]), 0.12, 0.4, tops=top(-0.03), **kw) is None
@@ -101,13 +106,7 @@ def test_face_seen_wants_the_skin_to_reach_above_the_skull_base():
 
 def test_face_seen_rejects_a_blob_reaching_far_above_its_centroid():
     """A face merged with a skin-coloured poster behind the head reaches too far up to be a face alone."""
-    o, d = np.zeros((1, 3)), np.array([[1.0, 0.0, 0.0]])
-    face, up = np.array([2.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
-
-    def top(rise_m):
-        t = np.array([2.0, 0.0, rise_m])
-        return (t / np.linalg.norm(t))[None]
-
+    o, d, face, up, top = _blob_on_the_x_axis()
     kw = dict(head_up=up, head_length_m=0.275)
     # 0.65 head lengths (17.9 cm) is the most a face reaches above its centroid
     assert face_seen(face, o, d, ("skin",), None, 0.12, 0.4, tops=top(0.17), **kw) is not None
