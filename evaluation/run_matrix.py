@@ -219,7 +219,10 @@ def build_plan(*, quick: bool, sensors: str | None, calibrate: bool, with_bvh: b
         # right first pose, frame 0 of the fused run, and then has only the face and hand rays to follow
         plan.fusion += [("3D only", RunSpec(log, "tof")), ("2D only", RunSpec(log, "camera", init_from=fused)),
                         ("3D + 2D", fused)]
-    laser_logs = ["walk-A"] if quick else ["walk-N", "cmu_walk-N", "meredith_walk-N", "bow-N"]
+    # every log of the accuracy matrix (its runs with the laser are the accuracy runs): one log's leg error
+    # swings by 10-20 % with any small change of the input, the laser's line of points among them, so a few
+    # logs alone tell little (the four nominal ones of the matrix before 2026-12-15: lower on 2 of 4)
+    laser_logs = ["walk-A"] if quick else [run.log.name for run in plan.accuracy]
     plan.laser = [(RunSpec(plan.logs[n], "tof,camera", in_view_only=plan.logs[n].across),
                    RunSpec(plan.logs[n], ALL_SENSORS, in_view_only=plan.logs[n].across))
                   for n in laser_logs if n in plan.logs]
@@ -664,7 +667,27 @@ def laser_table(plan: Plan, results: dict[tuple, dict]) -> tuple[list[str], list
              "laser."]
     better = [r for r in rows if r[1] is not None and r[2] < r[1]]
     lines.append(f"Measured: lower with the laser on {len(better)} of {len(rows)} logs.")
+    pooled = _pooled_legs(plan, results)
+    if pooled is not None:
+        (mean_a, mean_b), (pool_a, pool_b) = pooled
+        lines.append(f"Over these logs: the mean of the per-log leg errors {mean_a:.1f} mm without, {mean_b:.1f} mm "
+                     f"with the laser ({_change(mean_a, mean_b):+.1f} %); pooled over every leg joint estimate "
+                     f"{pool_a:.1f} -> {pool_b:.1f} mm ({_change(pool_a, pool_b):+.1f} %).")
     return header, lines, rows
+
+
+def _pooled_legs(plan: Plan, results: dict[tuple, dict]) -> tuple[tuple[float, float], tuple[float, float]] | None:
+    """((mean of the per-log leg errors without, with), (pooled over every leg estimate without, with)) in mm
+    over the laser pairs that both ran; None when none did."""
+    pairs = [(results[a.key].get("in_view"), results[b.key].get("in_view")) for a, b in plan.laser]
+    legs = [(a["per_group"]["legs"], b["per_group"]["legs"]) for a, b in pairs
+            if a is not None and b is not None and a["per_group"].get("legs") and b["per_group"].get("legs")]
+    if not legs:
+        return None
+    means = tuple(sum(pair[k]["mean_mm"] for pair in legs) / len(legs) for k in (0, 1))
+    pooled = tuple(sum(pair[k]["mean_mm"] * pair[k]["n"] for pair in legs) / sum(pair[k]["n"] for pair in legs)
+                   for k in (0, 1))  # fmt: skip
+    return means, pooled
 
 
 def calibration_table(plan: Plan, results: dict[tuple, dict]) -> tuple[list[str], list[str], list[list[Any]]]:

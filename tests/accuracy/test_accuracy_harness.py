@@ -109,3 +109,27 @@ def test_tables_from_fake_results(matrix, tmp_path):
     for name in matrix.TABLES:
         rows = (tmp_path / f"{name}.csv").read_text().splitlines()
         assert len(rows) >= 2
+
+
+def test_laser_table_covers_the_matrix_and_pools_the_leg_errors(matrix):
+    """Every accuracy log gets a with/without laser pair; the summary pools the leg estimates by their count."""
+    plan = matrix.build_plan(quick=False, sensors=None, calibrate=False, with_bvh=True)
+    assert [without.log.name for without, _ in plan.laser] == [run.log.name for run in plan.accuracy]
+    results = {}
+    for k, (without, with_) in enumerate(plan.laser):
+        n = 30 if k == 0 else 10  # the first log has three times the leg estimates of the others
+        legs_without, legs_with = (100.0, 70.0) if k == 0 else (50.0, 55.0)
+        for run, legs in ((without, legs_without), (with_, legs_with)):
+            ev = _fake_eval(40.0, n=n)
+            ev["per_group"]["legs"] = {**ev["per_group"]["legs"], "mean_mm": legs, "n": n}
+            results[run.key] = {"in_view": ev}
+    _, lines, rows = matrix.laser_table(plan, results)
+    assert len(rows) == len(plan.laser) and rows[0][3] == -30.0  # legs change %
+    others = len(plan.laser) - 1
+    assert f"lower with the laser on 1 of {len(plan.laser)} logs" in lines[1]
+    mean_without = (100.0 + 50.0 * others) / len(plan.laser)
+    mean_with = (70.0 + 55.0 * others) / len(plan.laser)
+    pooled_without = (100.0 * 30 + 50.0 * 10 * others) / (30 + 10 * others)
+    pooled_with = (70.0 * 30 + 55.0 * 10 * others) / (30 + 10 * others)
+    assert f"{mean_without:.1f} mm without, {mean_with:.1f} mm with" in lines[2]
+    assert f"{pooled_without:.1f} -> {pooled_with:.1f} mm" in lines[2]
