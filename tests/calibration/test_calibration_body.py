@@ -76,3 +76,25 @@ def test_left_and_right_limbs_are_one_group(body):
     assert groups["torso"] == ("torso",)
     assert len(groups) == 6
     assert side_free_name("r_lower_leg") == "lower_leg" and side_free_name("box") == "box"
+
+
+@pytest.mark.parametrize("stretch", [0.9, 1.0, 1.08, 1.2])
+def test_the_fitted_stature_stays_within_the_tolerance_of_the_measured_height(body, stretch):
+    from voodoo_cli.tracking.calibrate import _within_stature
+
+    rng = np.random.default_rng(7)
+    params = body.params().copy()
+    params[:, 4] *= stretch * rng.uniform(0.97, 1.03, size=len(body.limb_names))  # uneven lengths
+    measured_m = body.height_m()
+    fitted_m = resized_body(body, params, stretch).height_m()
+    model, scale = _within_stature(params, stretch, body, measured_m, 0.04)
+    want_m = float(np.clip(fitted_m, 0.96 * measured_m, 1.04 * measured_m))
+    assert model.height_m() == pytest.approx(want_m, rel=1e-4)
+    # one factor on every length: the fitted proportions are kept
+    ratio = model.params()[:, 4] / params[:, 4]
+    assert np.allclose(ratio, ratio[0]) and scale == pytest.approx(stretch * ratio[0])
+    # radii untouched; no measured height or no tolerance: the fit as it came
+    assert np.allclose(model.params()[:, :4], params[:, :4])
+    for height, tolerance in ((None, 0.04), (measured_m, None)):
+        free, free_scale = _within_stature(params, stretch, body, height, tolerance)
+        assert free.height_m() == pytest.approx(fitted_m) and free_scale == stretch

@@ -10,7 +10,9 @@ whole log with, plus the report that goes into the poses header (`calibration`):
    `max_frames`, spread over the window) fit every limb group's five sizes (`calibrate_fit.fit_group`:
    points on the surface, joint centres, the standing foot on the floor, priors toward the default
    proportions; left/right pairs jointly), and the person's overall scale (the mean of the fitted
-   length ratios, which also scales the joints' lateral offsets);
+   length ratios, which also scales the joints' lateral offsets); when the tracker measured the person's
+   height at initialisation, the fitted lengths are scaled so the fitted body's stature stays within
+   `stature_tolerance_rel` of that height (a sum of fitted lengths drifts; the measured height does not);
 3. track the window again with the fitted body (the tracker's own height scaling off: the sizes are
    the calibration's) and repeat 2-3 `iterations` times;
 4. keep the round whose window tracking fitted best (`keep_best`): most frames tracked, then the lowest
@@ -86,6 +88,7 @@ class CalibrationSettings:
     good_frame: GoodFrame
     scale: ScaleBounds
     fit: FitSettings
+    stature_tolerance_rel: float | None = None  # fitted stature within this of the measured height (None: free)
 
     def to_json(self) -> dict[str, Any]:
         return {"format": FORMAT, "version": 1, **asdict(self)}
@@ -109,6 +112,7 @@ def calibration_settings_from_json(doc: dict[str, Any], where: str = "<calibrati
         good_frame=GoodFrame(**doc["good_frame"]),
         scale=ScaleBounds(**doc["scale"]),
         fit=FitSettings(**doc["fit"]),
+        stature_tolerance_rel=None if doc.get("stature_tolerance_rel") is None else float(doc["stature_tolerance_rel"]),
     )
 
 
@@ -306,6 +310,30 @@ def _fit_round(
     return new, new_scale, figures
 
 
+def _within_stature(params: np.ndarray, scale: float, base: BodyModel, measured_height_m: float | None,
+                    tolerance_rel: float | None) -> tuple[BodyModel, float]:
+    """`resized_body(base, params, scale)` and its scale, with its lengths (and `scale`) multiplied by one
+    factor so its stature lies within `tolerance_rel` of `measured_height_m` (unchanged when either is None).
+
+    The stature is a sum of fitted lengths, and their errors add up: on the motion-capture subjects of the
+    accuracy matrix, whose trunk is shorter and legs longer than the default proportions, the free fit
+    made a 1.75 m person 1.84-1.89 m tall, while the height measured at initialisation (head cluster to
+    floor) read 1.72-1.73 m (docs/calibration.md "Stature")."""
+    name = f"{base.name}-calibrated"
+    model = resized_body(base, params, scale, name=name)
+    if measured_height_m is None or tolerance_rel is None:
+        return model, scale
+    fitted = model.height_m()
+    low_m, high_m = measured_height_m * (1.0 - tolerance_rel), measured_height_m * (1.0 + tolerance_rel)
+    wanted = float(np.clip(fitted, low_m, high_m))
+    if abs(wanted - fitted) < 1e-6:
+        return model, scale
+    factor = wanted / fitted
+    params = params.copy()
+    params[:, 4] *= factor
+    return resized_body(base, params, scale * factor, name=name), scale * factor
+
+
 def _body_scale(used: BodyModel, base: BodyModel) -> float:
     """The overall scale of a body relative to `base` (length-weighted mean of the length ratios)."""
     a, b = used.params()[:, 4], base.params()[:, 4]
@@ -348,6 +376,8 @@ def calibrate(
     rounds = [_track_window(frames, body, tracker_settings, make_tracker)]
     models: list[BodyModel] = [rounds[0].bodies[-1]]
     scale = _body_scale(models[0], body)
+    # the tracker scaled the body to the person's measured height (feet on the floor) or left it as given
+    measured_height_m = models[0].height_m() if abs(scale - 1.0) > 1e-6 else None
     used_frames: list[int] = []
     group_figures: dict[str, Any] = {}
     for k in range(settings.iterations):
@@ -359,7 +389,8 @@ def calibrate(
             break
         params, scale, group_figures = _fit_round(rounds[-1], picked, frames, body, scale, settings)
         used_frames = [frames[i].index for i in picked]
-        models.append(resized_body(body, params, scale, name=f"{body.name}-calibrated"))
+        model, scale = _within_stature(params, scale, body, measured_height_m, settings.stature_tolerance_rel)
+        models.append(model)
         rounds.append(_track_window(frames, models[-1], fixed_settings, make_tracker))
     history = [
         _round_json(k, models[k], body, r.quality(settings.skip_frames), len(_good_frames(r, settings)))
