@@ -238,9 +238,10 @@ def _shifted(poses: dict[str, np.ndarray], offset_m) -> dict[str, np.ndarray]:
     return out
 
 
-def _track_errors(human, truth, start, recheck_s, frames=15):
+def _track_errors(human, truth, start, recheck_s, frames=15, max_steps=None):
     m = measurements(_scene(human, truth))
-    tracker = Tracker(human, load_settings(overrides={"init.recheck_s": recheck_s}))
+    steps = {} if max_steps is None else {"icp.max_steps": max_steps}
+    tracker = Tracker(human, load_settings(overrides={"init.recheck_s": recheck_s, **steps}))
     tracker.track(0, m, init=start)
     errors, poses = [], []
     for i in range(1, frames + 1):
@@ -253,11 +254,12 @@ def _track_errors(human, truth, start, recheck_s, frames=15):
 def test_a_recheck_replaces_a_track_that_sank_by_a_fresh_start(human):
     """A model started 35 cm too low on a person standing still wanders for a second from the depth alone;
     with `init.recheck_s` 0.5 the check after half a second replaces it by a fresh start and it stays on
-    the person from there on."""
+    the person from there on. At the paper's 6 ICP steps a frame: with the default 20 the track climbs
+    back by itself within 8 frames, and the check would have nothing to replace."""
     truth = pose_body(human, facing_camera(2.6, yaw_rad=0.3))
     start = _shifted(truth, [0.0, 0.0, -0.35])
-    without, _ = _track_errors(human, truth, start, 0.0)
-    with_check, _ = _track_errors(human, truth, start, 0.5)
+    without, _ = _track_errors(human, truth, start, 0.0, max_steps=6)
+    with_check, _ = _track_errors(human, truth, start, 0.5, max_steps=6)
     assert without[7:12].max() > 0.1  # frames 8-12: still off without the check
     assert with_check[7:].max() < 0.02  # the check came at frame 8 (0.53 s)
 

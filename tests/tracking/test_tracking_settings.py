@@ -16,7 +16,9 @@ def test_defaults_validate_and_round_trip():
     doc = s.to_json()
     assert schema_errors(doc, "tracker-config") == []
     assert settings_from_json(doc) == s
-    assert s.icp.max_steps == 6  # paper section 7
+    # the paper's 6 (section 7) was its machine's trade-off; 20 converges further within the frame period
+    # (docs/tracker.md "Stop rule")
+    assert s.icp.max_steps == 20
     assert (s.features.face_weight, s.features.hand_weight) == (30.0, 20.0)  # paper section 7
     assert 0.4 < s.joints.ratio < 0.7  # paper 4.3
 
