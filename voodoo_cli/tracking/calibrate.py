@@ -376,8 +376,8 @@ def calibrate(
     rounds = [_track_window(frames, body, tracker_settings, make_tracker)]
     models: list[BodyModel] = [rounds[0].bodies[-1]]
     scale = _body_scale(models[0], body)
-    # the tracker scaled the body to the person's measured height (feet on the floor) or left it as given
-    measured_height_m = models[0].height_m() if abs(scale - 1.0) > 1e-6 else None
+    # a tracker that measured the person's height (feet on the floor) replaced the body by a scaled copy
+    measured_height_m = models[0].height_m() if models[0] is not body else None
     used_frames: list[int] = []
     group_figures: dict[str, Any] = {}
     for k in range(settings.iterations):
