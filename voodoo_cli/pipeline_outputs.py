@@ -100,6 +100,8 @@ class LogOutputs:
         from voodoo_cli.outputs.timing import step_rows, timing_row
 
         counts = dict(getattr(measurements, "counts", {}) or {})
+        if getattr(result, "skin_off_tone", 0):  # of counts["skin"], the blobs not of the person's skin tone
+            counts["skin_off_tone"] = int(result.skin_off_tone)
         self._poses.write(
             frame_record(
                 t_ns=result.stamp_ns,
@@ -112,6 +114,7 @@ class LogOutputs:
                 limb2fixed=result.limb2fixed,
                 shapes=result.shapes,
                 joints_xyz=result.joints_xyz,
+                skin_tone_crcb=getattr(result, "skin_tone_crcb", None),
             )
         )
         self._timing.write(

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from tracking_synth import CAMERA_XYZ, facing_camera, joint_errors, measurements, pose_body, render
+from tracking_synth import CAMERA_XYZ, SAME_SIZE, facing_camera, joint_errors, measurements, pose_body, render
 
 from voodoo_cli.model import load_body_model
 from voodoo_cli.tracking import Tracker, load_settings
@@ -221,7 +221,8 @@ def test_a_frame_long_after_the_last_is_initialised_afresh(human):
     m1, m2 = measurements(_scene(human, first)), measurements(_scene(human, second))
     true_j = human.joints_xyz(second)
     for gap_s, status in ((1.0, "reinitialised"), (0.0, "tracking")):
-        tracker = Tracker(human, load_settings(overrides={"init.max_gap_s": gap_s, "init.arm_hypotheses": "never"}))
+        tracker = Tracker(human, load_settings(overrides={"init.max_gap_s": gap_s, "init.arm_hypotheses": "never",
+                                                          **SAME_SIZE}))  # fmt: skip
         assert tracker.track(0, m1).status == "tracking"
         r = tracker.track(8_000_000_000, m2)
         assert r.status == status

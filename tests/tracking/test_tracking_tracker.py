@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 from tracking_synth import (
+    SAME_SIZE,
     facing_camera,
     joint_errors,
     measurements,
@@ -240,7 +241,7 @@ def test_lost_when_the_person_vanishes_then_reinitialised_when_back(human):
     floor_only = _scene(human, here, rng, clutter=False)[len(render(human, here)) :]
     frames += [floor_only] * 4
     frames += [_scene(human, there, rng, clutter=False) for _ in range(3)]
-    tracker = Tracker(human, load_settings())
+    tracker = Tracker(human, load_settings(overrides=SAME_SIZE))
     statuses = [tracker.track(i, measurements(p)).status for i, p in enumerate(frames)]
     lost_after = tracker.settings.loss.frames
     assert statuses[:3] == ["tracking"] * 3

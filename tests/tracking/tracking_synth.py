@@ -13,6 +13,12 @@ from voodoo_cli.model.body import BodyModel
 from voodoo_cli.model.transforms import invert, make_transform, rotation_about
 from voodoo_cli.sensors.types import Measurements
 
+# The synthetic person is the tracker's own model at its own size. Its head is a flat-topped cylinder, whose
+# highest pixel row lies within a pitch of the top where a round head's lies 1-3 pitches under it
+# (`tracking/stature.py`): the height read would be 1 % too tall, and some depth-only starts of a person
+# built of the model's own cylinders turn back to front on such a difference. Tests that do not test the
+# height reading keep the body's size.
+SAME_SIZE = {"init.scale_to_height": False}
 CAMERA_XYZ = np.array([0.0, 0.0, 1.2])  # looking along +x from 1.2 m above the floor (z = 0)
 
 

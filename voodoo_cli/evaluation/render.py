@@ -145,6 +145,7 @@ class _Features:
             features = (header.get("tracker_settings") or {}).get("features") or {}
             defaults = load_settings().features
             self._gate_m = float(features.get("gate_m", defaults.gate_m))
+            self._tone_tolerance = float(features.get("skin_tone_tolerance", 0.0))
             self._table = feature_table(self._body, float(features.get("face_weight", defaults.face_weight)),
                                         float(features.get("hand_weight", defaults.hand_weight)))  # fmt: skip
             self._ready = True
@@ -157,6 +158,7 @@ class _Features:
             return empty
         from voodoo_cli.sensors import build_measurements, frame_skin_blobs
         from voodoo_cli.tracking.features import associate_rays
+        from voodoo_cli.tracking.skin_tone import off_tone
 
         blobs = frame_skin_blobs(frame, self._sensor_settings, self._sensors)
         m = build_measurements(frame, self._sensor_settings, self._sensors, skin_blobs=blobs)
@@ -171,10 +173,14 @@ class _Features:
         try:
             T = np.stack([pose.limb2fixed[n] for n in self._body.limb_names])[self._table.limb]  # (F, 4, 4)
             ref = np.einsum("fij,jf->fi", T[:, :3, :3], self._table.point_limb) + T[:, :3, 3]  # (F, 3)
-            kept, feat, _ = associate_rays(self._table, ref, origins, dirs, m.ray_features,
-                                           np.asarray(m.ray_weights, float), self._gate_m, ranges,
+            # the candidates the tracker did not use, not of the person's skin tone (tracking/skin_tone.py),
+            # are drawn without a link
+            used = np.flatnonzero(~off_tone(m, pose.record.get("skin_tone_crcb"), self._tone_tolerance))
+            kept, feat, _ = associate_rays(self._table, ref, origins[used], dirs[used],
+                                           tuple(m.ray_features[i] for i in used),
+                                           np.asarray(m.ray_weights, float)[used], self._gate_m, ranges[used],
                                            m.range_tolerance_m)  # fmt: skip
-            links = [(int(r), self._table.names[int(f)]) for r, f in zip(kept, feat)]
+            links = [(int(used[r]), self._table.names[int(f)]) for r, f in zip(kept, feat)]
         except (KeyError, IndexError, ValueError):  # a pose without the body's limbs: rays without links
             links = []
         return FeatureOverlay(uv, [b.bbox_xywh for b in blobs], links)

@@ -97,8 +97,10 @@ def frame_record(
     limb2fixed: dict[str, np.ndarray],
     shapes: dict[str, tuple[np.ndarray, np.ndarray, float]],
     joints_xyz: dict[str, np.ndarray],
+    skin_tone_crcb: tuple[float, float] | None = None,
 ) -> dict[str, Any]:
-    """One frame object. `limb2fixed` (4, 4) per limb; `shapes` (bottom (2,), top (2,), length)."""
+    """One frame object. `limb2fixed` (4, 4) per limb; `shapes` (bottom (2,), top (2,), length);
+    `skin_tone_crcb` the person's skin tone the frame's skin blobs were checked against (omitted: None)."""
     from scipy.spatial.transform import Rotation
 
     limbs = {}
@@ -115,7 +117,7 @@ def frame_record(
             "top_radii_m": _round(top),
             "length_m": round(float(length), 6),
         }
-    return {
+    record = {
         "t_ns": int(t_ns),
         "frame": int(frame),
         "status": status,
@@ -128,6 +130,9 @@ def frame_record(
         "limbs": limbs,
         "joints": {k: _round(v) for k, v in joints_xyz.items()},
     }
+    if skin_tone_crcb is not None:
+        record["skin_tone_crcb"] = [round(float(v), 2) for v in skin_tone_crcb]
+    return record
 
 
 class PoseSequenceWriter:

@@ -29,7 +29,7 @@ from voodoo_cli.sensors.depth import (
 )
 from voodoo_cli.sensors.rays import pixels_to_rays
 from voodoo_cli.sensors.settings import SensorSettings
-from voodoo_cli.sensors.skin import SkinBlob, detect_skin_blobs
+from voodoo_cli.sensors.skin import SkinBlob, chroma_crcb, detect_skin_blobs
 from voodoo_cli.sensors.types import Measurements
 
 __all__ = ["ALL_SENSORS", "DEFAULT_SENSORS", "build_measurements", "frame_skin_blobs", "parse_sensor_selection"]
@@ -169,6 +169,7 @@ def build_measurements(
     ray_size: list[np.ndarray] = []
     ray_range: list[np.ndarray] = []
     ray_top: list[np.ndarray] = []
+    ray_chroma: list[np.ndarray] = []
     features: list[str] = []
     use_skin = bool({"camera", "skin"} & sensors)
     use_keypoints = bool({"camera", "keypoints"} & sensors)
@@ -199,6 +200,7 @@ def build_measurements(
                 # depth along the optical axis -> range along each ray (the blob's surface point)
                 axis = np.asarray(color.camera2fixed, dtype=np.float64)[:3, 2]
                 ray_range.append(np.array([b.depth_m for b in blobs]) / np.maximum(d @ axis, 1e-6))
+                ray_chroma.append(chroma_crcb(np.array([b.mean_rgb for b in blobs], dtype=float)))
                 features.extend(["skin"] * len(blobs))
                 n_skin = len(blobs)
         counts["skin"] = n_skin
@@ -212,6 +214,7 @@ def build_measurements(
             ray_w.append(kw)
             ray_size.append(np.zeros(len(labels)))
             ray_range.append(np.full(len(labels), np.nan))
+            ray_chroma.append(np.full((len(labels), 2), np.nan))
             features.extend(labels)
         counts.update(kp_counts)
 
@@ -230,6 +233,7 @@ def build_measurements(
         ray_sizes_px=cat(ray_size, (0,)),
         ray_ranges_m=cat(ray_range, (0,)),
         ray_top_directions_xyz=cat(ray_top, (0, 3)),
+        ray_chroma_crcb=cat(ray_chroma, (0, 2)),
         range_tolerance_m=settings.skin.depth_gate.range_tolerance_m,
         counts=counts,
         feature_weights={"face": w.face, "hand": w.hand},

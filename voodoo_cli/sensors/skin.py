@@ -17,7 +17,7 @@ import numpy as np
 
 from voodoo_cli.sensors.settings import DepthGate, SensorSettings, SkinSettings
 
-__all__ = ["SkinBlob", "detect_skin_blobs", "skin_mask"]
+__all__ = ["SkinBlob", "chroma_crcb", "detect_skin_blobs", "skin_mask"]
 
 
 @dataclass(frozen=True)
@@ -37,6 +37,15 @@ class SkinBlob:
     # depth image was given and at least `depth_gate.min_known_fraction` of them do; else NaN. The
     # tracker compares it with the depth of the face / hand it considers (docs/sensors.md).
     depth_m: float = float("nan")
+
+
+def chroma_crcb(rgb: np.ndarray) -> np.ndarray:
+    """(..., 2) chroma (Cr, Cb), 0..255 as the segmentation's YCrCb (OpenCV, BT.601), of colours (..., 3)
+    RGB 0..255 (float: a blob's mean colour). The brightness is left out: a hand in shadow and the face
+    in the light share their chroma."""
+    rgb = np.asarray(rgb, dtype=np.float64)
+    y = rgb @ np.array([0.299, 0.587, 0.114])
+    return np.stack([(rgb[..., 0] - y) * 0.713 + 128.0, (rgb[..., 2] - y) * 0.564 + 128.0], axis=-1)
 
 
 def _skin_settings(settings: SensorSettings | SkinSettings) -> SkinSettings:

@@ -51,6 +51,7 @@ class Measurements:
     candidate is NaN: the tracker gives it the face or hand weight of the feature it is assigned to.
     `ray_sizes_px` (M,) blob area in pixels (0 for keypoints), a hint for the association;
     `ray_top_directions_xyz` (M, 3) the direction through the top of the blob (see the field).
+    `ray_chroma_crcb` (M, 2) the blob's mean chroma, against which the tracker checks the person's skin tone.
     `ray_ranges_m` (M,) distance from the ray's origin along it to the blob's surface, measured by
     the depth sensor (the blob's median depth), NaN where unknown (no depth fused, the blob outside the
     depth camera's view, a keypoint); with `range_tolerance_m` the tracker rejects a candidate whose
@@ -84,6 +85,9 @@ class Measurements:
     # box's top row, at the centroid's column): a face's skin reaches up to the hairline, the nape's seen
     # past a head turned away only to below the hair. The ray's own direction for keypoints; None: unknown.
     ray_top_directions_xyz: np.ndarray | None = None
+    # (M, 2) mean chroma (Cr, Cb; 0..255, OpenCV's YCrCb) of each skin blob, NaN for keypoints; None:
+    # unknown. The tracker compares it with the person's face's (tracking/skin_tone.py).
+    ray_chroma_crcb: np.ndarray | None = None
     range_tolerance_m: float = 0.4
     labelled_xyz: np.ndarray = field(default_factory=lambda: _empty((0, 3)))
     labelled_limbs: tuple[str, ...] = ()

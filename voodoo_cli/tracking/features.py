@@ -219,4 +219,5 @@ def without_rays(measurements: Measurements) -> Measurements:
         ray_sizes_px=np.zeros(0),
         ray_ranges_m=None if measurements.ray_ranges_m is None else np.zeros(0),
         ray_top_directions_xyz=None if measurements.ray_top_directions_xyz is None else np.zeros((0, 3)),
+        ray_chroma_crcb=None if measurements.ray_chroma_crcb is None else np.zeros((0, 2)),
     )

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["FACE_TOP_HEAD_LENGTHS", "face_seen", "mirror_limbs", "turn_around"]
+__all__ = ["FACE_TOP_HEAD_LENGTHS", "face_ray", "face_seen", "mirror_limbs", "turn_around"]
 
 _HALF_TURN_Z = np.diag([-1.0, -1.0, 1.0, 1.0])  # 180 degrees about the limb frame's z axis
 
@@ -55,7 +55,13 @@ FACE_EXTENT_HEAD_LENGTHS = 0.2
 FACE_MAX_EXTENT_HEAD_LENGTHS = 0.65
 
 
-def face_seen(
+def face_seen(face_xyz: np.ndarray, origins: np.ndarray, *args, **kwargs) -> np.ndarray | None:
+    """The origin (3,) of the ray `face_ray` picks, or None (same arguments)."""
+    i = face_ray(face_xyz, origins, *args, **kwargs)
+    return None if i is None else origins[i]
+
+
+def face_ray(
     face_xyz: np.ndarray,
     origins: np.ndarray,
     dirs: np.ndarray,
@@ -67,11 +73,11 @@ def face_seen(
     head_length_m: float = 0.0,
     tops: np.ndarray | None = None,
     skullbase_xyz: np.ndarray | None = None,
-) -> np.ndarray | None:
-    """The origin (3,) of a face or skin ray passing within `gate_m` of the face point `face_xyz` (3,),
-    or None. A skin blob where the head is means the face is what the camera sees there (the back of a
-    head shows hair); where the blob's range was measured it must agree with the point's. `origins`,
-    `dirs` (M, 3), `ranges` (M,) NaN where unknown.
+) -> int | None:
+    """The index (into the M rays) of the face or skin ray passing within `gate_m` of the face point
+    `face_xyz` (3,) nearest to it, or None. A skin blob where the head is means the face is what the
+    camera sees there (the back of a head shows hair); where the blob's range was measured it must agree
+    with the point's. `origins`, `dirs` (M, 3), `ranges` (M,) NaN where unknown.
 
     With the head's axis `head_up` (3,, unit), `head_length_m` and `tops` (M, 3), the directions through
     the blobs' top edges, the top edge (at the blob's measured range, else at the face point's distance)
@@ -101,4 +107,4 @@ def face_seen(
         ok &= extent <= FACE_MAX_EXTENT_HEAD_LENGTHS * head_length_m
     if not ok.any():
         return None
-    return o[int(np.argmin(np.where(ok, dist, np.inf)))]
+    return int(np.flatnonzero(rows)[int(np.argmin(np.where(ok, dist, np.inf)))])

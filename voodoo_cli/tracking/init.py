@@ -20,6 +20,7 @@ from scipy import ndimage
 from voodoo_cli.model.body import BodyModel
 from voodoo_cli.tracking.fit_quality import FieldOfView
 from voodoo_cli.tracking.settings import Init
+from voodoo_cli.tracking.stature import expected_stature, head_top
 
 __all__ = [
     "Person",
@@ -64,6 +65,8 @@ class Person:
     floor: float
     floor_seen: bool
     at_view_edge: bool = False  # the cluster reaches the side of the sensor's view: the person is cut off
+    top: float | None = None  # the top of the head along `up` (`stature.head_top`); None: not measured
+    top_cut: bool = False  # ... which the view's upper edge cut off: `top` is a lower bound
 
 
 def _floor_of(local: np.ndarray) -> tuple[float, bool]:
@@ -133,7 +136,9 @@ def find_person(
     # has none
     field = FieldOfView.of_points(points_xyz.T, B) if field is None else field
     at_edge = field is not None and field.at_side(pts[chosen].T, B, _EDGE_RAD)
-    return Person(pts[chosen], floor, floor_seen, at_edge)
+    head = head_top(pts[chosen], B, None if field is None else np.asarray(field.origin_xyz),
+                    None if field is None else field.elevation_rad[1], init.top_edge_pixels)  # fmt: skip
+    return Person(pts[chosen], floor, floor_seen, at_edge, head.height, head.cut)
 
 
 @dataclass(frozen=True)
@@ -161,6 +166,8 @@ def place_body(
     yaw_rad: float = 0.0,
     floor_seen: bool = False,
     scale: bool = True,
+    top: float | None = None,
+    top_cut: bool = False,
 ) -> Placement:
     """The standing rest model at the cluster, turned `yaw_rad` (to its left) from facing the sensor (at the
     origin), feet on the floor.
@@ -168,11 +175,15 @@ def place_body(
     The body is scaled to the cluster's height above the floor (`scale_to_height`) when its feet reach the
     floor or the floor itself was seen (`floor_seen`: a standing person's feet are on it even when the
     sensor's view is cut off above them); `scale` False keeps the body as it is (a re-initialisation).
+    `top`: the head's top along `up` (`Person.top`; None: the cluster's 99.5th percentile); `top_cut`: the
+    view cut the head off, so the height is the expected stature of an adult at least that tall
+    (`init.stature_prior_m`, `stature.expected_stature`).
     """
     B = horizontal_basis(np.asarray(up, dtype=float))
     local = cluster_xyz @ B.T
     centre = np.median(local[:, :2], axis=0)
-    bottom, top = np.percentile(local[:, 2], [0.5, 99.5])
+    bottom, top_percentile = np.percentile(local[:, 2], [0.5, 99.5])
+    top = top_percentile if top is None else float(top)
     toward = -centre / max(np.linalg.norm(centre), 1e-9)  # horizontal direction to the sensor
     if init.yaw == "principal_axis":
         # the shoulder line is the main horizontal axis of a frontal view; face across it, to the sensor
@@ -185,7 +196,10 @@ def place_body(
     on_floor = bottom - floor < 0.25 or floor_seen
     factor = 1.0
     if scale and init.scale_to_height and on_floor:
-        factor = float(np.clip((top - floor) / body.height_m(), init.min_scale, init.max_scale))
+        stature = top - floor
+        if top_cut and init.stature_prior_m is not None:
+            stature = expected_stature(stature, *init.stature_prior_m)
+        factor = float(np.clip(stature / body.height_m(), init.min_scale, init.max_scale))
     body = body.scaled(factor) if factor != 1.0 else body
     root = body.limb(body.root)
     # the sensor sees the near side: the body's axis lies about the torso's radius along the view direction

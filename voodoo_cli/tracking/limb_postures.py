@@ -16,7 +16,10 @@ import numpy as np
 
 from voodoo_cli.model.body import BodyModel
 
-__all__ = ["ARM_POSTURES", "CHAIN_POSTURES", "LEG_POSTURES", "arm_sides", "chains", "pose_arm", "pose_chain"]
+__all__ = [
+    "ARM_POSTURES", "CHAIN_POSTURES", "LEG_POSTURES", "arm_sides", "chains", "pose_arm", "pose_chain",
+    "pose_chain_along", "reach_directions",
+]  # fmt: skip
 
 
 def _unit(*v: float) -> np.ndarray:
@@ -111,14 +114,47 @@ def pose_chain(body: BodyModel, limb2fixed: np.ndarray, kind: str, side: str, po
     """(L, 4, 4) `limb2fixed` with one side's `kind` chain ("arm", "leg"; and anything hanging from it)
     moved to `posture` (`CHAIN_POSTURES[kind]`) about its shoulder or hip, in the frame of the root limb's
     body (its rest pose undone)."""
-    up_i, low_i = chains(body, kind)[side]
     rest = body.rest_limb2body()
     body2fixed = limb2fixed[body.limb_names.index(body.root)] @ np.linalg.inv(rest[body.root])
     Rb = body2fixed[:3, :3]
     u, f = (d.copy() for d in CHAIN_POSTURES[kind][posture])
     if side == "r":
         u[1], f[1] = -u[1], -f[1]
-    u, f = Rb @ u, Rb @ f
+    return pose_chain_along(body, limb2fixed, kind, side, Rb @ u, Rb @ f)
+
+
+def reach_directions(shoulder_xyz: np.ndarray, target_xyz: np.ndarray, upper_m: float, lower_m: float,
+                     down: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit directions (3,) of an upper and a lower limb, `upper_m` and `lower_m` long from the shoulder (to
+    the point on the lower limb that should reach), that bring that point to `target_xyz` (3,), or as near
+    as the lengths allow; the elbow bends toward `down` (3,; gravity: a hand raised to a blob hangs its
+    elbow). Both fixed frame."""
+    d = np.asarray(target_xyz, dtype=float) - np.asarray(shoulder_xyz, dtype=float)
+    dist = float(np.linalg.norm(d))
+    axis = d / dist if dist > 1e-9 else np.asarray(down, dtype=float)
+    dist = float(np.clip(dist, abs(upper_m - lower_m) + 1e-3, upper_m + lower_m - 1e-3))
+    # the elbow's offset from the shoulder-target line, toward `down` made orthogonal to the line
+    side = np.asarray(down, dtype=float) - (np.asarray(down, dtype=float) @ axis) * axis
+    if np.linalg.norm(side) < 1e-6:
+        side = np.cross(axis, [1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.cross(axis, [0.0, 1.0, 0.0])
+    side /= np.linalg.norm(side)
+    along = (upper_m**2 - lower_m**2 + dist**2) / (2.0 * dist)  # the elbow's distance along the line
+    off = float(np.sqrt(max(upper_m**2 - along**2, 0.0)))
+    elbow = along * axis + off * side
+    u = elbow / np.linalg.norm(elbow)
+    f = dist * axis - elbow
+    return u, f / np.linalg.norm(f)
+
+
+def pose_chain_along(body: BodyModel, limb2fixed: np.ndarray, kind: str, side: str, u: np.ndarray,
+                     f: np.ndarray) -> np.ndarray:
+    """(L, 4, 4) `limb2fixed` with one side's `kind` chain along the unit directions `u` (the upper limb) and
+    `f` (the lower limb), fixed frame, about its shoulder or hip (`pose_chain`)."""
+    up_i, low_i = chains(body, kind)[side]
+    rest = body.rest_limb2body()
+    body2fixed = limb2fixed[body.limb_names.index(body.root)] @ np.linalg.inv(rest[body.root])
+    Rb = body2fixed[:3, :3]
+    u, f = np.asarray(u, dtype=float), np.asarray(f, dtype=float)
     hinge = np.cross(u, f)
     if np.linalg.norm(hinge) < 0.1:
         hinge = None

@@ -59,6 +59,9 @@ class Features:
     face_weight: float
     hand_weight: float
     gate_m: float
+    # a skin blob whose chroma (Cr, Cb) lies farther than this from the person's face's is no hand or face
+    # of theirs (a print on the shirt): `skin_tone.py`; 0 keeps every blob
+    skin_tone_tolerance: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -141,9 +144,15 @@ class Init:
     face_gate_m: float = 0.0  # a skin blob this near the face point: the front faces the camera (0: off)
     arm_hypotheses: str = "never"  # "never" | "after_gap" | "always": try arm postures per side after the heading
     recheck_s: float = 0.0  # this often, the track competes with a fresh start's hypotheses (0: never)
+    top_edge_pixels: float = 2.0  # pixel pitches between the highest depth points and the head's top (stature.py)
+    # (mean, standard deviation) m of adult statures: the height of a person whose head the view cut off is
+    # the expected stature of one at least as tall as what is seen (None: what is seen)
+    stature_prior_m: tuple[float, float] | None = (1.72, 0.09)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "bow_hypotheses_deg", tuple(float(v) for v in self.bow_hypotheses_deg))
+        if self.stature_prior_m is not None:
+            object.__setattr__(self, "stature_prior_m", tuple(float(v) for v in self.stature_prior_m))
 
 
 @dataclass(frozen=True)
@@ -152,6 +161,7 @@ class Search:
     steps: int  # ICP steps per posture hypothesis
     margin: float  # the best hypothesis must score this much (relative) better than the tracked fit
     candidates: int = 0  # postures fitted per chain: those scoring best as they stand (0: every posture)
+    free_blobs: bool = True  # also search each arm within reach of a skin blob no feature holds (reaching for it)
 
 
 @dataclass(frozen=True)

@@ -18,9 +18,9 @@ from voodoo_cli.model.body import BodyModel
 from voodoo_cli.model.transforms import invert
 from voodoo_cli.sensors.types import Measurements
 from voodoo_cli.tracking.boxes import PointGroups, body_box_mask, candidate_pairs, downsample, resolve_overlap
-from voodoo_cli.tracking.features import depth_only, sensor_limb_rows, without_rays
+from voodoo_cli.tracking.features import associate_rays, depth_only, sensor_limb_rows, without_rays
 from voodoo_cli.tracking.fit_quality import FieldOfView, ViewGrid, fit_score, surface_samples
-from voodoo_cli.tracking.heading import face_seen, mirror_limbs, turn_around
+from voodoo_cli.tracking.heading import face_ray, mirror_limbs, turn_around
 from voodoo_cli.tracking.icp import BodyTables, FrameInputs, IcpResult, body_tables, run_icp
 from voodoo_cli.tracking.init import (
     Person,
@@ -31,11 +31,21 @@ from voodoo_cli.tracking.init import (
     horizontal_basis,
     place_body,
 )
-from voodoo_cli.tracking.limb_postures import ARM_POSTURES, CHAIN_POSTURES, arm_sides, chains, pose_arm, pose_chain
+from voodoo_cli.tracking.limb_postures import (
+    ARM_POSTURES,
+    CHAIN_POSTURES,
+    arm_sides,
+    chains,
+    pose_arm,
+    pose_chain,
+    pose_chain_along,
+    reach_directions,
+)
 from voodoo_cli.tracking.limb_search import chains_to_search, unexplained_points
 from voodoo_cli.tracking.loss import LossMonitor, frame_is_bad
 from voodoo_cli.tracking.predict import predict
 from voodoo_cli.tracking.settings import TrackerSettings
+from voodoo_cli.tracking.skin_tone import SkinTone
 from voodoo_cli.tracking.types import STAGES, STEP_STAGES, FrameResult, FrameTiming
 
 __all__ = ["Tracker"]
@@ -56,6 +66,10 @@ _MAX_SHIFT_M = 0.4  # ... toward them by at most this much (a person gliding 5 m
 # jump of a walking person: 0.06 of 0.70; a quick sidestep out of the view, 2.5 m/s: 0.32 of 0.85)
 _START_COLLAPSE_RATIO = 0.25
 _START_CHECK_BELOW = 0.85  # ... looked at only when the fitted support fell below this times that median (0.73)
+# a searched arm posture whose hand reaches the hand's skin blob (which the tracked arm's did not) replaces the
+# tracked arm even when its depth score is up to this much (relative) worse
+_HAND_MARGIN = 0.1
+_FACE_CLEAR_M = 0.2  # a free skin blob this near the model's face point is the face, not a hand to reach for
 _SEARCH_CLUSTER_POINTS = 600  # the person's points a limb search scores with (as many as the initialisation's)
 
 
@@ -99,6 +113,9 @@ class Tracker:
         self._track_xyz: list[tuple[int, np.ndarray]] = []  # (stamp_ns, root position) of the recent frames
         self._backwards = 0  # frames in a row in which the person seemed to walk backwards
         self._face_away = 0  # frames in a row in which the camera saw a face behind the model's back
+        self._skin_tone = SkinTone(settings.features.skin_tone_tolerance)  # the person's face chroma, learned
+        self._off_tone = 0  # skin blobs of the current frame dropped as not the person's skin tone
+        self._tone: tuple[float, float] | None = None  # the skin tone (Cr, Cb) they were checked against
         self._field: FieldOfView | None = None  # the depth sensor's field of view in the current frame
         # the track started on a person cut by the side of the view: initialise again, with the tracked
         # pose among the hypotheses, once the whole person is in view (`_initialise`)
@@ -121,6 +138,12 @@ class Tracker:
         self._feature_of = {n: i for i, n in enumerate(self.tables.features.names)}
         self._chains = {(kind, side): limbs for kind in CHAIN_POSTURES for side, limbs in chains(body, kind).items()}
         self._chain_reach = {k: body.limbs[u].length_m + body.limbs[lo].length_m for k, (u, lo) in self._chains.items()}
+        # per side, the hand point's distance along the lower arm, and its reach from the shoulder
+        hand_z = self.tables.features.point_limb[2]
+        self._hand_along_m = {side: float(hand_z[self._feature_of[f"{side}_hand"]])
+                              for (kind, side) in self._chains if kind == "arm" and f"{side}_hand" in self._feature_of}
+        self._hand_reach_m = {side: body.limbs[self._chains[("arm", side)][0]].length_m + along
+                              for side, along in self._hand_along_m.items()}  # fmt: skip
 
     # --- one frame ----------------------------------------------------------------------------
     def track(
@@ -129,6 +152,11 @@ class Tracker:
         """Estimate the pose at `stamp_ns`; `init` (limb name -> limb2fixed (4, 4)) forces the start."""
         s = self.settings
         t_start = self.clock()
+        # skin blobs that are not the person's skin tone (a print on the shirt) are no face or hand
+        tone = self._skin_tone.reference
+        self._tone = None if tone is None else (float(tone[0]), float(tone[1]))
+        as_seen, measurements = measurements, self._skin_tone.keep(measurements)
+        self._off_tone = as_seen.n_rays - measurements.n_rays
         points = np.ascontiguousarray(np.asarray(measurements.points_xyz, dtype=float).T)  # (3, N)
         weights = np.asarray(measurements.point_weights, dtype=float)
         initialising = False
@@ -180,6 +208,15 @@ class Tracker:
             # the floor: the lowest points along up (kept until the next initialisation)
             self._floor, seen = estimate_floor(points.T, self.up_fixed)
             self._floor_contact = self._floor if seen else None
+        if self._skin_tone.reference is None and measurements.n_rays:
+            # no face seen before: the face where the frame starts (after an initialisation, fitted to the
+            # depth) gives the skin tone before the fit's hands can be pulled onto a print on the shirt
+            self._skin_tone.observe_face(as_seen, self._face_ray(start, as_seen, shaped=False))
+            tone = self._skin_tone.reference
+            if tone is not None:
+                self._tone = (float(tone[0]), float(tone[1]))
+                measurements = self._skin_tone.keep(measurements)
+                self._off_tone = as_seen.n_rays - measurements.n_rays
         frame, counts, seconds = self.prepare_frame(points, weights, measurements, start)
 
         result = run_icp(start, frame, self.tables, self._init_settings if initialising else s,
@@ -229,6 +266,8 @@ class Tracker:
             poses = self._check_face(poses, measurements)
         if status != "lost":
             self._history = [*self._history[-(_HISTORY - 1) :], (int(stamp_ns), poses)]
+        if not bad:  # the blob where the fitted face is teaches the person's skin tone (all blobs, as seen)
+            self._skin_tone.observe_face(as_seen, self._face_ray(poses, as_seen, shaped=False))
         self._poses = poses
         seconds.update(result.seconds)
         seconds["limb_search"] = s_search
@@ -331,12 +370,13 @@ class Tracker:
         self._floor_contact = person.floor if person.floor_seen else None
         body = self._base_body if rescale else self.body
         placement = place_body(body, person.points_xyz, person.floor, self.up_fixed, s.init,
-                               floor_seen=person.floor_seen, scale=rescale)  # fmt: skip
+                               floor_seen=person.floor_seen, scale=rescale, top=person.top,
+                               top_cut=person.top_cut)  # fmt: skip
         self._set_body(placement.body)
         yaws = list(heading_hypotheses(s.init))
         starts = [
             place_body(self.body, person.points_xyz, person.floor, self.up_fixed, s.init, yaw_rad=yaw,
-                       floor_seen=person.floor_seen, scale=False).limb2fixed
+                       floor_seen=person.floor_seen, scale=False, top=person.top).limb2fixed
             for yaw in yaws
         ]  # fmt: skip
         ref = 0.0  # prefer facing the sensor, or the last heading
@@ -347,7 +387,8 @@ class Tracker:
             ref = self._yaw_of(last_root if heading_of is None else heading_of[self._root], placement.body2fixed)
             if len(yaws) > 1:
                 starts.append(place_body(self.body, person.points_xyz, person.floor, self.up_fixed, s.init,
-                                         yaw_rad=ref, floor_seen=person.floor_seen, scale=False).limb2fixed)
+                                         yaw_rad=ref, floor_seen=person.floor_seen, scale=False,
+                                         top=person.top).limb2fixed)  # fmt: skip
             n_rest = len(starts)
             # the last good pose, and the last one of a track that saw the whole person, moved onto the cluster
             for good in {id(p): p for p in (self._good_poses, self._trusted_poses) if p is not None}.values():
@@ -430,25 +471,33 @@ class Tracker:
         self._provisional_scale = person.at_view_edge and rescale
         return poses
 
-    def _faces_away(self, poses: np.ndarray, measurements: Measurements, cosine: float = _FACE_AWAY_COSINE) -> bool:
-        """The colour camera sees a face where the head of `poses` (L, 4, 4) is, but the model's front faces
-        away from that camera (depth alone hardly tells front from back)."""
+    def _face_ray(self, poses: np.ndarray, measurements: Measurements, shaped: bool = True) -> int | None:
+        """The index of the ray whose blob is the face the colour camera sees where the head of `poses`
+        (L, 4, 4) is (`heading.face_ray`, gate `init.face_gate_m`), or None. `shaped` False: any skin blob
+        there, without the checks of its top edge (a nape, an ear or a partly detected face is skin too)."""
         gate = self.settings.init.face_gate_m
         face = self.body.features.get("face")
         if gate <= 0 or face is None or not measurements.ray_features:
-            return False
+            return None
         T = poses[self._limb_of[face.limb]]
-        face_xyz = face.at(T)
         skull = self.body.hanim_joints.get("skullbase")
         skull_xyz = None if skull is None else skull.at(poses[self._limb_of[skull.limb]])
-        origin = face_seen(face_xyz, np.asarray(measurements.ray_origins_xyz, dtype=float).reshape(-1, 3),
-                           np.asarray(measurements.ray_directions_xyz, dtype=float).reshape(-1, 3),
-                           tuple(measurements.ray_features), measurements.ray_ranges_m, gate,
-                           float(measurements.range_tolerance_m), head_up=T[:3, 2],
-                           head_length_m=self.body.limb(face.limb).length_m,
-                           tops=measurements.ray_top_directions_xyz, skullbase_xyz=skull_xyz)  # fmt: skip
-        if origin is None:
+        return face_ray(face.at(T), np.asarray(measurements.ray_origins_xyz, dtype=float).reshape(-1, 3),
+                        np.asarray(measurements.ray_directions_xyz, dtype=float).reshape(-1, 3),
+                        tuple(measurements.ray_features), measurements.ray_ranges_m, gate,
+                        float(measurements.range_tolerance_m), head_up=T[:3, 2] if shaped else None,
+                        head_length_m=self.body.limb(face.limb).length_m,
+                        tops=measurements.ray_top_directions_xyz, skullbase_xyz=skull_xyz)  # fmt: skip
+
+    def _faces_away(self, poses: np.ndarray, measurements: Measurements, cosine: float = _FACE_AWAY_COSINE) -> bool:
+        """The colour camera sees a face where the head of `poses` (L, 4, 4) is, but the model's front faces
+        away from that camera (depth alone hardly tells front from back)."""
+        ray = self._face_ray(poses, measurements)
+        if ray is None:
             return False
+        face = self.body.features["face"]
+        face_xyz = face.at(poses[self._limb_of[face.limb]])
+        origin = np.asarray(measurements.ray_origins_xyz, dtype=float).reshape(-1, 3)[ray]
         up = self.up_fixed
         to_camera = origin - face_xyz
         to_camera -= (to_camera @ up) * up
@@ -497,6 +546,10 @@ class Tracker:
         unexplained = unexplained_points(cluster, poses, self.tables.params, tau)
         todo = chains_to_search(unexplained, poses, self._chains, self._chain_reach, ss.min_unexplained,
                                 float(stride))  # fmt: skip
+        # ... and each arm within reach of a skin blob that neither the face nor a hand holds (a waving hand
+        # the arm lost: at 4 m its forearm gives a handful of depth points, its blob is plain in colour)
+        free = self._free_hand_targets(poses, measurements) if ss.free_blobs else {}
+        todo += [("arm", side) for side in free if ("arm", side) in self._chains and ("arm", side) not in todo]
         if not todo:
             return poses
         view = ViewGrid(points, horizontal_basis(self.up_fixed))
@@ -515,21 +568,88 @@ class Tracker:
                     poses, score = fit, fit_s
                     self.replaced += 1
         for kind, side in todo:
-            best, best_score = poses, score
             starts = [pose_chain(self.body, poses, kind, side, name) for name in CHAIN_POSTURES[kind]]
             if 0 < ss.candidates < len(starts):
                 # only the postures that explain the view best as they stand are fitted (a fit costs
                 # `steps` ICP steps of the whole body, a score about a millisecond)
                 raw = [self._score(cluster, view, p).total_m for p in starts]
                 starts = [starts[i] for i in np.argsort(raw)[: ss.candidates]]
-            for start in starts:
-                fit, fit_s = fitted(start)
-                if fit_s.total_m < best_score.total_m:
-                    best, best_score = fit, fit_s
-            if best_score.total_m < score.total_m * (1.0 - ss.margin):
+            if kind == "arm":  # the arm reaching for each free skin blob within its reach (elbow hanging)
+                upper, _ = self._chains[(kind, side)]
+                upper_m, along_m = self.body.limbs[upper].length_m, self._hand_along_m.get(side, 0.0)
+                starts += [pose_chain_along(self.body, poses, kind, side,
+                                            *reach_directions(poses[upper, :3, 3], target, upper_m, along_m,
+                                                              -self.up_fixed))
+                           for target in free.get(side, [])]  # fmt: skip
+            # an arm's hand held by a 2D feature ray (its skin blob within features.gate_m) is worth more than
+            # the depth says: at 4 m a raised forearm gives a handful of points, and the arm hanging by the
+            # torso explains the view about as well
+            hand = f"{side}_hand" if ss.free_blobs and kind == "arm" and measurements.n_rays else None
+            held_now = hand is not None and hand in self._held_features(poses, measurements)
+            fits = [fitted(start) for start in starts]
+            holds = [hand is not None and hand in self._held_features(f, measurements) for f, _ in fits]
+            if held_now:  # never let go of the hand's ray
+                fits = [f for f, h in zip(fits, holds) if h]
+            elif any(holds):  # a posture that reaches the hand's ray: those only, with a benefit of the doubt
+                fits = [f for f, h in zip(fits, holds) if h]
+            if not fits:
+                continue
+            best, best_score = min(fits, key=lambda f: f[1].total_m)
+            margin = -_HAND_MARGIN if (hand is not None and not held_now and any(holds)) else ss.margin
+            if best_score.total_m < score.total_m * (1.0 - margin):
                 poses, score = best, best_score
                 self.replaced += 1
         return poses
+
+    def _free_hand_targets(self, poses: np.ndarray, measurements: Measurements) -> dict[str, list[np.ndarray]]:
+        """Side -> the 3D points (3,) of the skin blobs (a "skin" ray with a measured range) that no feature
+        holds at the poses (L, 4, 4), within reach of that side's shoulder (upper arm plus the hand point's
+        distance along the lower arm), not at the face (`_FACE_CLEAR_M` from the face point), for each arm
+        whose hand no ray holds."""
+        m = measurements
+        if not m.n_rays or m.ray_ranges_m is None:
+            return {}
+        table = self.tables.features
+        T = poses[table.limb]
+        ref = np.einsum("fij,jf->fi", T[:, :3, :3], table.point_limb) + T[:, :3, 3]  # (F, 3)
+        origins = np.asarray(m.ray_origins_xyz, dtype=float).reshape(-1, 3)
+        dirs = np.asarray(m.ray_directions_xyz, dtype=float).reshape(-1, 3)
+        ranges = np.asarray(m.ray_ranges_m, dtype=float)
+        kept, feat, _ = associate_rays(table, ref, origins, dirs, tuple(m.ray_features),
+                                       np.asarray(m.ray_weights, dtype=float), self.settings.features.gate_m, ranges,
+                                       float(m.range_tolerance_m))  # fmt: skip
+        held = {table.names[int(f)] for f in feat}
+        free = [i for i, f in enumerate(m.ray_features) if f == "skin" and i not in set(kept.tolist())
+                and np.isfinite(ranges[i])]  # fmt: skip
+        face = self._feature_of.get("face")
+        out: dict[str, list[np.ndarray]] = {}
+        for side, reach in self._hand_reach_m.items():
+            if f"{side}_hand" in held or ("arm", side) not in self._chains:
+                continue
+            shoulder = poses[self._chains[("arm", side)][0], :3, 3]
+            for i in free:
+                p = origins[i] + ranges[i] * dirs[i]
+                if face is not None and np.linalg.norm(p - ref[face]) < _FACE_CLEAR_M:
+                    continue
+                if np.linalg.norm(p - shoulder) <= reach:
+                    out.setdefault(side, []).append(p)
+        return out
+
+    def _held_features(self, poses: np.ndarray, measurements: Measurements) -> set[str]:
+        """The model features (face, hands) that a 2D feature ray is associated with at the poses (L, 4, 4), as
+        the ICP associates them (`features.associate_rays`)."""
+        if not measurements.n_rays:
+            return set()
+        table = self.tables.features
+        T = poses[table.limb]
+        ref = np.einsum("fij,jf->fi", T[:, :3, :3], table.point_limb) + T[:, :3, 3]  # (F, 3)
+        m = measurements
+        ranges = None if m.ray_ranges_m is None else np.asarray(m.ray_ranges_m, dtype=float)
+        _, feat, _ = associate_rays(table, ref, np.asarray(m.ray_origins_xyz, dtype=float).reshape(-1, 3),
+                                    np.asarray(m.ray_directions_xyz, dtype=float).reshape(-1, 3),
+                                    tuple(m.ray_features), np.asarray(m.ray_weights, dtype=float),
+                                    self.settings.features.gate_m, ranges, float(m.range_tolerance_m))  # fmt: skip
+        return {table.names[int(f)] for f in feat}
 
     def _shifted_toward(self, poses: np.ndarray, unexplained: np.ndarray) -> list[np.ndarray]:
         """The poses (L, 4, 4) moved horizontally half and all of the way from the root toward the centroid
@@ -849,4 +969,6 @@ class Tracker:
             joints_xyz=self.body.joints_xyz(limb2fixed),
             timing=timing,
             steps=r.steps,
+            skin_off_tone=self._off_tone,
+            skin_tone_crcb=self._tone,
         )

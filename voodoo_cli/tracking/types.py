@@ -75,3 +75,7 @@ class FrameResult:
     joints_xyz: dict[str, np.ndarray]
     timing: FrameTiming
     steps: tuple[StepTiming, ...] = field(default=())
+    # skin-colour candidate blobs not used because their chroma is not the person's skin tone (skin_tone.py)
+    skin_off_tone: int = 0
+    # the person's skin tone (Cr, Cb) the frame's candidates were checked against; None: not known yet
+    skin_tone_crcb: tuple[float, float] | None = None
