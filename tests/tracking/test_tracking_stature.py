@@ -91,15 +91,23 @@ def test_a_head_above_the_view_is_a_lower_bound(human):
     assert head.height < 1.80
     unseen = head_top(cloud, BASIS, CAMERA_XYZ, None, 2.0)  # no view known: never judged cut
     assert not unseen.cut
+    # judged against the scene: the wall beside the head reaches the view's edge too -> cut; in a hall with
+    # nothing measured above the person (the ceiling beyond the sensor's range) the head is only the
+    # highest thing seen
+    walled = _frame(body, poses, 14.0).points_xyz
+    assert head_top(cloud, BASIS, CAMERA_XYZ, np.deg2rad(14.0), 2.0, scene_xyz=walled).cut
+    hall = np.concatenate([cloud, walled[walled[:, 2] < 1.0]])
+    assert not head_top(cloud, BASIS, CAMERA_XYZ, np.deg2rad(14.0), 2.0, scene_xyz=hall).cut
 
 
 def _frame(body, poses, view_top_deg):
     person = _pixel_view(body, poses, view_top_deg)
-    gx, gy = np.meshgrid(np.arange(1.0, 5.0, 0.04), np.arange(-1.5, 1.5, 0.04))
+    gx, gy = np.meshgrid(np.arange(1.5, 5.0, 0.04), np.arange(-1.5, 1.5, 0.04))
     floor = np.column_stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)])
-    # the wall behind, up to the view's top edge at its range: the view's extent is read from the points
+    # the wall behind, across the whole view and up to its top edge at its range: the view's extent is
+    # read from the points, and a top edge the scene does not fill is no edge of the sensor's
     wz = np.arange(0.0, 6.0 * np.tan(np.deg2rad(view_top_deg)) + 1.2, 0.04)
-    wy, wz = np.meshgrid(np.arange(-1.5, 1.5, 0.04), wz)
+    wy, wz = np.meshgrid(np.arange(-8.0, 8.0, 0.04), wz)
     wall = np.column_stack([np.full(wy.size, 6.0), wy.ravel(), wz.ravel()])
     wall = wall[np.arctan2(wall[:, 2] - CAMERA_XYZ[2], 6.0) < np.deg2rad(view_top_deg)]
     return measurements(np.concatenate([person, floor, wall]))

@@ -137,7 +137,8 @@ def find_person(
     field = FieldOfView.of_points(points_xyz.T, B) if field is None else field
     at_edge = field is not None and field.at_side(pts[chosen].T, B, _EDGE_RAD)
     head = head_top(pts[chosen], B, None if field is None else np.asarray(field.origin_xyz),
-                    None if field is None else field.elevation_rad[1], init.top_edge_pixels)  # fmt: skip
+                    None if field is None else field.elevation_rad[1], init.top_edge_pixels,
+                    scene_xyz=points_xyz)  # fmt: skip
     return Person(pts[chosen], floor, floor_seen, at_edge, head.height, head.cut)
 
 
