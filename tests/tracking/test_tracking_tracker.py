@@ -285,7 +285,7 @@ def test_reinitialised_on_a_person_who_comes_back_bowing(human):
     floor_only = _scene(human, upright, rng, clutter=False)[len(render(human, upright)) :]
     frames = [_scene(human, upright, rng, clutter=False) for _ in range(3)] + [floor_only] * 4
     frames += [_scene(human, truth, rng, clutter=False) for _ in range(2)]
-    tracker = Tracker(human, load_settings())
+    tracker = Tracker(human, load_settings(overrides=SAME_SIZE))
     results = [tracker.track(i, measurements(p)) for i, p in enumerate(frames)]
     assert [r.status for r in results[:3]] == ["tracking"] * 3
     assert [r.status for r in results[7:]] == ["reinitialised", "tracking"]
