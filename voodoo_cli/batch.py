@@ -88,6 +88,9 @@ def exit_on_sigterm() -> None:
     shutting down its workers) unwinds like Ctrl-C and removes its partial files."""
 
     def _exit(signum, frame):
+        # once: a second SIGTERM (the pool terminates the other workers again when one of them has left)
+        # must not cut the unwinding short, or its partial files stay behind
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         raise SystemExit(128 + signum)
 
     signal.signal(signal.SIGTERM, _exit)
