@@ -153,10 +153,7 @@ class Tracker:
         s = self.settings
         t_start = self.clock()
         # skin blobs that are not the person's skin tone (a print on the shirt) are no face or hand
-        tone = self._skin_tone.reference
-        self._tone = None if tone is None else (float(tone[0]), float(tone[1]))
-        as_seen, measurements = measurements, self._skin_tone.keep(measurements)
-        self._off_tone = as_seen.n_rays - measurements.n_rays
+        as_seen, measurements = measurements, self._keep_skin_tone(measurements)
         points = np.ascontiguousarray(np.asarray(measurements.points_xyz, dtype=float).T)  # (3, N)
         weights = np.asarray(measurements.point_weights, dtype=float)
         initialising = False
@@ -212,11 +209,8 @@ class Tracker:
             # no face seen before: the face where the frame starts (after an initialisation, fitted to the
             # depth) gives the skin tone before the fit's hands can be pulled onto a print on the shirt
             self._skin_tone.observe_face(as_seen, self._face_ray(start, as_seen, shaped=False))
-            tone = self._skin_tone.reference
-            if tone is not None:
-                self._tone = (float(tone[0]), float(tone[1]))
-                measurements = self._skin_tone.keep(measurements)
-                self._off_tone = as_seen.n_rays - measurements.n_rays
+            if self._skin_tone.reference is not None:
+                measurements = self._keep_skin_tone(as_seen)
         frame, counts, seconds = self.prepare_frame(points, weights, measurements, start)
 
         result = run_icp(start, frame, self.tables, self._init_settings if initialising else s,
@@ -471,6 +465,15 @@ class Tracker:
         self._provisional_scale = person.at_view_edge and rescale
         return poses
 
+    def _keep_skin_tone(self, measurements: Measurements) -> Measurements:
+        """`measurements` without the skin candidates off the person's skin tone (`SkinTone.keep`); notes the
+        tone they were checked against and how many were dropped, for the frame's result."""
+        tone = self._skin_tone.reference
+        self._tone = None if tone is None else (float(tone[0]), float(tone[1]))
+        kept = self._skin_tone.keep(measurements)
+        self._off_tone = measurements.n_rays - kept.n_rays
+        return kept
+
     def _face_ray(self, poses: np.ndarray, measurements: Measurements, shaped: bool = True) -> int | None:
         """The index of the ray whose blob is the face the colour camera sees where the head of `poses`
         (L, 4, 4) is (`heading.face_ray`, gate `init.face_gate_m`), or None. `shaped` False: any skin blob
@@ -609,18 +612,13 @@ class Tracker:
         m = measurements
         if not m.n_rays or m.ray_ranges_m is None:
             return {}
-        table = self.tables.features
-        T = poses[table.limb]
-        ref = np.einsum("fij,jf->fi", T[:, :3, :3], table.point_limb) + T[:, :3, 3]  # (F, 3)
+        ref, kept, feat = self._associated_rays(poses, m)
+        held = {self.tables.features.names[int(f)] for f in feat}
         origins = np.asarray(m.ray_origins_xyz, dtype=float).reshape(-1, 3)
         dirs = np.asarray(m.ray_directions_xyz, dtype=float).reshape(-1, 3)
         ranges = np.asarray(m.ray_ranges_m, dtype=float)
-        kept, feat, _ = associate_rays(table, ref, origins, dirs, tuple(m.ray_features),
-                                       np.asarray(m.ray_weights, dtype=float), self.settings.features.gate_m, ranges,
-                                       float(m.range_tolerance_m))  # fmt: skip
-        held = {table.names[int(f)] for f in feat}
-        free = [i for i, f in enumerate(m.ray_features) if f == "skin" and i not in set(kept.tolist())
-                and np.isfinite(ranges[i])]  # fmt: skip
+        taken = set(kept.tolist())
+        free = [i for i, f in enumerate(m.ray_features) if f == "skin" and i not in taken and np.isfinite(ranges[i])]
         face = self._feature_of.get("face")
         out: dict[str, list[np.ndarray]] = {}
         for side, reach in self._hand_reach_m.items():
@@ -636,20 +634,24 @@ class Tracker:
         return out
 
     def _held_features(self, poses: np.ndarray, measurements: Measurements) -> set[str]:
-        """The model features (face, hands) that a 2D feature ray is associated with at the poses (L, 4, 4), as
-        the ICP associates them (`features.associate_rays`)."""
+        """The model features (face, hands) that a 2D feature ray is associated with at the poses (L, 4, 4)."""
         if not measurements.n_rays:
             return set()
+        _, _, feat = self._associated_rays(poses, measurements)
+        return {self.tables.features.names[int(f)] for f in feat}
+
+    def _associated_rays(self, poses: np.ndarray, m: Measurements) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The feature table's reference points (F, 3) at the poses (L, 4, 4), and the rays of `m` associated
+        with them as the ICP associates them (`features.associate_rays`): (ref, ray indices, feature indices)."""
         table = self.tables.features
         T = poses[table.limb]
         ref = np.einsum("fij,jf->fi", T[:, :3, :3], table.point_limb) + T[:, :3, 3]  # (F, 3)
-        m = measurements
         ranges = None if m.ray_ranges_m is None else np.asarray(m.ray_ranges_m, dtype=float)
-        _, feat, _ = associate_rays(table, ref, np.asarray(m.ray_origins_xyz, dtype=float).reshape(-1, 3),
-                                    np.asarray(m.ray_directions_xyz, dtype=float).reshape(-1, 3),
-                                    tuple(m.ray_features), np.asarray(m.ray_weights, dtype=float),
-                                    self.settings.features.gate_m, ranges, float(m.range_tolerance_m))  # fmt: skip
-        return {table.names[int(f)] for f in feat}
+        kept, feat, _ = associate_rays(table, ref, np.asarray(m.ray_origins_xyz, dtype=float).reshape(-1, 3),
+                                       np.asarray(m.ray_directions_xyz, dtype=float).reshape(-1, 3),
+                                       tuple(m.ray_features), np.asarray(m.ray_weights, dtype=float),
+                                       self.settings.features.gate_m, ranges, float(m.range_tolerance_m))  # fmt: skip
+        return ref, kept, feat
 
     def _shifted_toward(self, poses: np.ndarray, unexplained: np.ndarray) -> list[np.ndarray]:
         """The poses (L, 4, 4) moved horizontally half and all of the way from the root toward the centroid
