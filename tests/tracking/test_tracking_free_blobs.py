@@ -98,3 +98,33 @@ def test_an_arm_is_found_again_by_reaching_for_its_hand_blob(human):
     assert tracker.replaced >= 1
     assert found < 0.25 and held < 0.07, (found, held)
     assert lost > 0.5 and still > 0.25, (lost, still)
+
+
+def _rays(points_xyz, ranges_m):
+    """Skin blobs' rays from the camera through each point (K, 3), their ranges given (K,)."""
+    d = np.asarray(points_xyz, dtype=float) - CAMERA_XYZ
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    k = len(d)
+    return dict(ray_origins_xyz=np.repeat(CAMERA_XYZ[None], k, axis=0), ray_directions_xyz=d,
+                ray_weights=np.full(k, np.nan), ray_features=("skin",) * k, ray_sizes_px=np.full(k, 200.0),
+                ray_ranges_m=np.asarray(ranges_m, dtype=float), ray_top_directions_xyz=d.copy())  # fmt: skip
+
+
+def test_skin_on_the_neck_and_shoulders_is_no_hand_to_reach_for(human, monkeypatch):
+    """The right arm raised (its hand holds nothing): of the free skin blobs, a neck blob whose range was
+    read on the left shoulder (as the walk's profile views give it) or on the trunk's top is not a target;
+    a hand hanging by the right hip, touching the trunk's lower part, is. Without the rule all three are."""
+    truth = pose_body(human, facing_camera(2.6), ARM_UP)
+    L = np.stack([truth[n] for n in human.limb_names])
+    toward = np.array([-1.0, 0.0, 0.0])  # from the person to the camera
+    shoulder_l = truth["l_upper_arm"][:3, 3] + 0.07 * toward  # 2 cm off the left upper arm's front
+    torso = truth["torso"]
+    trunk_top = torso[:3, 3] + np.array([0.0, 0.0, 0.53]) + 0.13 * toward  # 2 cm before the chest, high up
+    hanging = torso[:3, 3] + np.array([-0.05, 0.21, 0.0])  # the person's right is +y
+    pts = [human.features_xyz(truth)["face"], shoulder_l, trunk_top, hanging]
+    m = measurements(np.zeros((0, 3)), **_rays(pts, [float(np.linalg.norm(p - CAMERA_XYZ)) for p in pts]))
+    free = Tracker(human, load_settings())._free_hand_targets(L, m)
+    assert set(free) == {"r"} and np.allclose(free["r"], [hanging], atol=1e-6), free
+    monkeypatch.setattr(Tracker, "_on_shoulders", lambda *args: False)
+    free = Tracker(human, load_settings())._free_hand_targets(L, m)
+    assert np.allclose(free["r"], [shoulder_l, trunk_top, hanging], atol=1e-6), free

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from tracking_synth import CAMERA_XYZ, facing_camera, measurements, pose_body, render
+from tracking_synth import CAMERA_XYZ, facing_camera, measurements, pose_body, random_rotvecs, render
 
 from voodoo_cli.model import load_body_model
 from voodoo_cli.tracking import Tracker, load_settings
@@ -151,3 +151,27 @@ def test_a_person_beside_the_model_right_after_the_initialisation_is_followed(hu
     toward the unexplained points is tried and fits; without the search the model stays behind."""
     assert _root_error_after_a_glide(human) < 0.04
     assert _root_error_after_a_glide(human, {"search.min_unexplained": 0}) > 0.1
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_surface_distances_match_the_closest_point_and_are_zero_inside(human, seed):
+    """Seeded: a point 1-10 cm outside a limb's side, at its mid-length, is that far from it (a little less
+    on a tapered limb: the nearest point of a cone's side is not straight across); a point on its axis is
+    inside (0)."""
+    from voodoo_cli.tracking import load_settings
+    from voodoo_cli.tracking.icp import body_tables
+    from voodoo_cli.tracking.limb_search import surface_distances
+
+    rng = np.random.default_rng(seed)
+    limb2fixed = _stack(human, pose_body(human, facing_camera(2.6), random_rotvecs(human, rng, 0.3)))
+    params = body_tables(human, load_settings()).params
+    k = int(rng.integers(len(human.limb_names)))
+    a0, _, a1, _, length = params[k]
+    gap = rng.uniform(0.01, 0.1)
+    local = np.array([(a0 + a1) / 2 + gap, 0.0, length / 2, 1.0])  # along the limb's x axis
+    point = (limb2fixed[k] @ local)[:3]
+    taper = abs(a1 - a0) / length
+    d = surface_distances(point, limb2fixed[[k]], params[[k]])[0]
+    assert gap / np.sqrt(1.0 + taper**2) - 1e-6 <= d <= gap + 1e-6
+    axis = (limb2fixed[k] @ np.array([0.0, 0.0, length / 2, 1.0]))[:3]
+    assert surface_distances(axis, limb2fixed, params)[k] == 0.0

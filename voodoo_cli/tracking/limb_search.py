@@ -18,8 +18,22 @@ from __future__ import annotations
 import numpy as np
 
 from voodoo_cli.tracking.boxes import candidate_pairs
+from voodoo_cli.tracking.closest_point import closest_point_on_limbs
 
-__all__ = ["chains_to_search", "unexplained_points"]
+__all__ = ["chains_to_search", "surface_distances", "unexplained_points"]
+
+
+def surface_distances(point_fixed: np.ndarray, limb2fixed: np.ndarray, params: np.ndarray) -> np.ndarray:
+    """(K,) distance in metres from one point (3,) of the fixed frame to the surface of each of K limbs at
+    the poses (K, 4, 4) with sizes `params` (K, 5); 0 for a point inside a limb's solid."""
+    R = limb2fixed[:, :3, :3]
+    q = np.einsum("kji,kj->ik", R, point_fixed[None, :] - limb2fixed[:, :3, 3])  # (3, K) in each limb frame
+    _, dist, _ = closest_point_on_limbs(q, params.T)
+    a0, b0, a1, b1, length = params.T
+    t = np.clip(q[2] / np.maximum(length, 1e-9), 0.0, 1.0)
+    a, b = a0 + t * (a1 - a0), b0 + t * (b1 - b0)
+    inside = (q[2] >= 0.0) & (q[2] <= length) & ((q[0] / a) ** 2 + (q[1] / b) ** 2 <= 1.0)
+    return np.where(inside, 0.0, dist)
 
 
 def unexplained_points(cluster: np.ndarray, limb2fixed: np.ndarray, params: np.ndarray, tau_m: float) -> np.ndarray:

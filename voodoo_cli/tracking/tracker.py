@@ -41,7 +41,7 @@ from voodoo_cli.tracking.limb_postures import (
     pose_chain_along,
     reach_directions,
 )
-from voodoo_cli.tracking.limb_search import chains_to_search, unexplained_points
+from voodoo_cli.tracking.limb_search import chains_to_search, surface_distances, unexplained_points
 from voodoo_cli.tracking.loss import LossMonitor, frame_is_bad
 from voodoo_cli.tracking.predict import predict
 from voodoo_cli.tracking.settings import TrackerSettings
@@ -70,6 +70,13 @@ _START_CHECK_BELOW = 0.85  # ... looked at only when the fitted support fell bel
 # tracked arm even when its depth score is up to this much (relative) worse
 _HAND_MARGIN = 0.1
 _FACE_CLEAR_M = 0.2  # a free skin blob this near the model's face point is the face, not a hand to reach for
+# ... nor is one whose 3D point lies this near the surface of the neck and shoulders (the head, the top
+# `_SHOULDER_TOP` of the trunk, the other upper arm): skin the model already explains. A neck seen in
+# profile is a blob of its own below the face, and its range, read from the depth at its pixels, is often
+# the near shoulder's: 1-6 cm from the model's trunk top or upper arm on the walk, whose hands lay 7.7-10 cm
+# from them. Lower down a hanging hand touches the hip and the thigh.
+_BODY_CLEAR_M = 0.065
+_SHOULDER_TOP = 0.25
 _SEARCH_CLUSTER_POINTS = 600  # the person's points a limb search scores with (as many as the initialisation's)
 
 
@@ -620,18 +627,38 @@ class Tracker:
         taken = set(kept.tolist())
         free = [i for i, f in enumerate(m.ray_features) if f == "skin" and i not in taken and np.isfinite(ranges[i])]
         face = self._feature_of.get("face")
+        head = None if face is None else int(self.tables.features.limb[face])
         out: dict[str, list[np.ndarray]] = {}
         for side, reach in self._hand_reach_m.items():
             if f"{side}_hand" in held or ("arm", side) not in self._chains:
                 continue
             shoulder = poses[self._chains[("arm", side)][0], :3, 3]
+            # the neck and shoulders as this arm sees them: the head and the other upper arms (the trunk's top
+            # is tested on its own)
+            upper_arms = [u for (kind, sd), (u, _) in self._chains.items() if kind == "arm" and sd != side]
+            neck = ([] if head is None else [head]) + upper_arms
             for i in free:
                 p = origins[i] + ranges[i] * dirs[i]
                 if face is not None and np.linalg.norm(p - ref[face]) < _FACE_CLEAR_M:
                     continue
-                if np.linalg.norm(p - shoulder) <= reach:
-                    out.setdefault(side, []).append(p)
+                if np.linalg.norm(p - shoulder) > reach:
+                    continue
+                if self._on_shoulders(p, poses, neck):
+                    continue
+                out.setdefault(side, []).append(p)
         return out
+
+    def _on_shoulders(self, point: np.ndarray, poses: np.ndarray, neck: list[int]) -> bool:
+        """The point (3,) lies within `_BODY_CLEAR_M` of the limbs `neck` or of the trunk's top `_SHOULDER_TOP`
+        (by its length) at the poses (L, 4, 4)."""
+        params = self.tables.params
+        if neck and surface_distances(point, poses[neck], params[neck]).min() < _BODY_CLEAR_M:
+            return True
+        root = poses[self._root]
+        height = float((point - root[:3, 3]) @ root[:3, 2])
+        if height < (1.0 - _SHOULDER_TOP) * params[self._root, 4]:
+            return False
+        return bool(surface_distances(point, poses[[self._root]], params[[self._root]])[0] < _BODY_CLEAR_M)
 
     def _held_features(self, poses: np.ndarray, measurements: Measurements) -> set[str]:
         """The model features (face, hands) that a 2D feature ray is associated with at the poses (L, 4, 4)."""
