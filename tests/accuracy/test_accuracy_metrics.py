@@ -168,6 +168,18 @@ def test_recovery_jump_never_recovered():
     assert not rep.lost_detected and rep.recovered_s is None and rep.recovery_s is None
 
 
+def test_a_jump_refound_in_its_own_frame_counts_as_detected():
+    """The tracker re-initialised in the jump's frame (no lost frame): detected, recovered at once."""
+    visible = [1] * 12
+    events = [[]] * 4 + [["jump"]] + [[]] * 7
+    status = ["tracking"] * 4 + ["reinitialised"] + ["tracking"] * 7
+    errors = [20] * 12
+    timeline, report = _timeline_and_report(status, errors, visible, events)
+    (rep,) = analyse_recovery(report, timeline)
+    assert rep.lost_detected and rep.frames_lost == 0 and rep.first_lost_s is None
+    assert rep.reinitialised_s == pytest.approx(0.4) and rep.recovery_s == pytest.approx(0.0)
+
+
 def test_recovery_needs_the_hold_window():
     # a single good frame between bad ones is not a recovery
     visible = [1] * 12

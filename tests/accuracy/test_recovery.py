@@ -89,11 +89,13 @@ def test_leave_recovered_within_one_second(tracked):
 
 @pytest.mark.parametrize("name", JUMPS)
 def test_jump_is_detected_at_once(tracked, name):
-    """The model cannot follow a jump of 0.4 m in one frame: the jump's frame or the next is "lost" (the
-    support collapses, or the root moves too fast), so that the person is found again at once."""
+    """The model cannot follow a jump of 0.4 m in one frame: in the jump's frame or the next the track is
+    given up (the support collapses, or the root moves too fast) and the person looked for in that same
+    frame: that frame is "reinitialised" (or "lost" when the person is not found there)."""
     rep = _only(tracked[name][1], "jump")
     assert rep.lost_detected, rep
-    assert rep.first_lost_s is not None and rep.first_lost_s <= rep.reference_s + 0.15, rep
+    given_up = rep.first_lost_s if rep.first_lost_s is not None else rep.reinitialised_s
+    assert given_up is not None and given_up <= rep.reference_s + 0.15, rep
 
 
 @pytest.mark.parametrize("name", JUMPS)

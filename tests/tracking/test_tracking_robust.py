@@ -166,18 +166,43 @@ def test_leaving_the_view_is_lost_then_reinitialised_within_a_second(tmp_path):
     assert _mean_error_m(results[-1], truth[-1]["joints"]) < 0.1
 
 
-def test_a_sudden_jump_is_lost_then_reinitialised_within_a_second(tmp_path):
+def test_a_sudden_jump_is_given_up_then_reinitialised_within_a_second(tmp_path):
     truth = _simulate(tmp_path / "jump.mcap", motion="wave", duration_s=2.5, events=("jump:1.2:0.5",), tof_rate_hz=15.0)
     results = _track(tmp_path / "jump.mcap")
     stamps = np.array([t["timestamp_ns"] for t in truth])
     status = [r.status for r in results]
     jumped = int(np.argmax([bool(t["events"]) for t in truth]))
     assert all(s == "tracking" for s in status[:jumped])
-    lost = status.index("lost", jumped)
-    resumed = status.index("reinitialised", lost)
+    # given up in the jump's frame or the next, and the person looked for in that same frame: found there
+    # ("reinitialised"), or lost first and found in a later frame
+    given_up = next(i for i in range(jumped, len(status)) if status[i] != "tracking")
+    assert given_up <= jumped + 1, status
+    resumed = status.index("reinitialised", given_up)
     assert (stamps[resumed] - stamps[jumped]) * 1e-9 <= 1.0
     assert all(s == "tracking" for s in status[resumed + 1 :])
     assert _mean_error_m(results[-1], truth[-1]["joints"]) < 0.06
+
+
+def test_a_track_the_monitor_gives_up_is_found_again_in_the_same_frame(human):
+    """The model carried 1 m off the person (its body box empty) in the loss monitor's last allowed bad
+    frame: that frame is not reported lost, the person is found in it ("reinitialised", within 5 cm)."""
+    from test_tracking_limb_search import _scene
+    from tracking_synth import measurements
+
+    settings = load_settings()
+    tracker = Tracker(human, settings)
+    truth = pose_body(human, facing_camera(2.6))
+    frame = measurements(_scene(human, truth))
+    assert tracker.track(0, frame).status == "tracking"
+    assert tracker.track(66_000_000, frame).status == "tracking"
+    tracker._poses = tracker._poses.copy()
+    tracker._poses[:, 1, 3] += 1.0  # carried off sideways
+    tracker._history.clear()
+    tracker._monitor.bad_in_a_row = settings.loss.frames - 1
+    r = tracker.track(133_000_000, frame)
+    assert r.status == "reinitialised", r.status
+    err = max(np.linalg.norm(r.joints_xyz[j] - p) for j, p in human.joints_xyz(truth).items())
+    assert err < 0.05, err
 
 
 # --- pieces -------------------------------------------------------------------------------------------

@@ -234,21 +234,24 @@ def test_automatic_initialisation_finds_the_person(human):
 
 
 def test_lost_when_the_person_vanishes_then_reinitialised_when_back(human):
+    """A dropout (frames without data) is tolerated for `loss.frames` - 1 frames; a person gone from a
+    frame that still has data (the floor) is lost at once; back 1.5 m away, they are found again."""
     rng = np.random.default_rng(22)
     here = pose_body(human, facing_camera(2.5, -0.5))
     there = pose_body(human, facing_camera(3.0, 0.9))  # a jump of 1.5 m
+    lost_after = load_settings().loss.frames
     frames = [_scene(human, here, rng, clutter=False) for _ in range(3)]
+    frames += [np.zeros((0, 3))] * (lost_after - 1)
     floor_only = _scene(human, here, rng, clutter=False)[len(render(human, here)) :]
-    frames += [floor_only] * 4
+    frames += [floor_only] * 3
     frames += [_scene(human, there, rng, clutter=False) for _ in range(3)]
     tracker = Tracker(human, load_settings(overrides=SAME_SIZE))
     statuses = [tracker.track(i, measurements(p)).status for i, p in enumerate(frames)]
-    lost_after = tracker.settings.loss.frames
-    assert statuses[:3] == ["tracking"] * 3
-    assert statuses[3 : 3 + lost_after - 1] == ["tracking"] * (lost_after - 1)  # a few bad frames are tolerated
-    assert statuses[3 + lost_after - 1 : 7] == ["lost"] * (4 - lost_after + 1)
-    assert statuses[7] == "reinitialised" and statuses[8:] == ["tracking"] * 2
-    final = tracker.track(10, measurements(_scene(human, there, rng, clutter=False)))
+    k = 3 + lost_after - 1
+    assert statuses[:k] == ["tracking"] * k, statuses  # the dropout is tolerated
+    assert statuses[k : k + 3] == ["lost"] * 3, statuses
+    assert statuses[k + 3] == "reinitialised" and statuses[k + 4 :] == ["tracking"] * 2, statuses
+    final = tracker.track(len(frames), measurements(_scene(human, there, rng, clutter=False)))
     assert np.mean(list(joint_errors(human, final.limb2fixed, there).values())) < 0.06
 
 

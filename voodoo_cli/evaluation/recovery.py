@@ -14,7 +14,8 @@ Definitions (one `RecoveryReport` per event):
 - **jump**: the reference is the first frame whose truth lists `jump` (the person is displaced
   between it and the previous frame).
 - *lost detected*: some frame from the event's start up to `window_s` after the reference has status
-  `lost`.
+  `lost` or `reinitialised` (the tracker gave the track up; since 2026-12-18 it looks for the person
+  again in the frame where it lost them, so a person found at once leaves no `lost` frame).
 - *recovered at*: the first frame at or after the reference from which, for `hold_s`, every frame has a
   status other than `lost` and a mean joint error below `good_mm` (10 cm). `recovery_s` is its time
   after the reference; None when it never happens.
@@ -160,7 +161,7 @@ def analyse_recovery(
                 event_start_s=round(start_s, 4),
                 reference_s=round(ref_s, 4),
                 frames_lost=int(lost.sum()),
-                lost_detected=bool(lost.any()),
+                lost_detected=bool(lost.any() or (in_window & (status == "reinitialised")).any()),
                 first_lost_s=round(float(t_s[lost][0]), 4) if lost.any() else None,
                 reinitialised_s=round(float(t_s[reinit[0]]), 4) if reinit.size else None,
                 recovered_s=round(float(t_s[recovered]), 4) if recovered is not None else None,

@@ -8,6 +8,7 @@ the whole-body box, the limb boxes with the overlap policy, per-limb downsamplin
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Callable
 from dataclasses import replace
@@ -156,7 +157,31 @@ class Tracker:
     def track(
         self, stamp_ns: int, measurements: Measurements, init: dict[str, np.ndarray] | None = None
     ) -> FrameResult:
-        """Estimate the pose at `stamp_ns`; `init` (limb name -> limb2fixed (4, 4)) forces the start."""
+        """Estimate the pose at `stamp_ns`; `init` (limb name -> limb2fixed (4, 4)) forces the start.
+
+        A track given up in this frame (the loss monitor's `loss.frames`-th bad frame in a row, a jump, a
+        collapsed support) looks for the person again in the same frame: a person found at once is
+        "reinitialised", not "lost". Only a start on the whole person counts: one on a cluster cut by the
+        view's side (a person stepping out of it) is undone, the frame stays lost and the next frames look
+        again, as before (else the person who then vanishes would be left to the bad-frame count)."""
+        t_start = self.clock()
+        tracked = init is None and self._poses is not None and not self._lost
+        result = self._track(stamp_ns, measurements, init)
+        if not (tracked and result.status == "lost" and np.asarray(measurements.points_xyz).size):
+            return result
+        given_up = copy.deepcopy(self.__dict__)
+        again = self._track(stamp_ns, measurements, None)
+        if again.status == "lost":
+            self.__dict__.clear()
+            self.__dict__.update(given_up)
+            return result
+        again.timing.seconds["total"] = self.clock() - t_start  # both attempts: the frame's cost
+        return again
+
+    def _track(
+        self, stamp_ns: int, measurements: Measurements, init: dict[str, np.ndarray] | None = None
+    ) -> FrameResult:
+        """One attempt at the frame (`track`)."""
         s = self.settings
         t_start = self.clock()
         # skin blobs that are not the person's skin tone (a print on the shirt) are no face or hand
@@ -230,7 +255,8 @@ class Tracker:
             bad = result.n_rays == 0
         status = self._update_status(bad, initialising, reinit)
         if status == "tracking" and not initialising and (
-            self._implausible_jump(int(stamp_ns), poses)
+            self._person_gone(counts[0], points.shape[1])
+            or self._implausible_jump(int(stamp_ns), poses)
             or self._support_collapsed(support, counts[0])
             or (self._support_dropped(support)
                 and self._support_collapsed(self._start_support(points, start), counts[0], _START_COLLAPSE_RATIO))
@@ -879,6 +905,14 @@ class Tracker:
             return False
         ratio = loss.collapse_ratio if ratio is None else ratio
         return bool(support < loss.min_support and support < ratio * np.median(self._recent_support))
+
+    def _person_gone(self, n_body_box: int, n_points: int) -> bool:
+        """Fewer than `loss.min_points` of the frame's `n_points` depth points lie in the body box, though the
+        frame has that many: the data is there, the person not (stepped out of the view, or moved away faster
+        than the box follows: the same frame's re-initialisation, `track`, finds them then). A frame without
+        data (a dropout) is left to the `loss.frames` count."""
+        m = self.settings.loss.min_points
+        return n_body_box < m <= n_points
 
     def _support(self, points: np.ndarray, poses: np.ndarray) -> float:
         """Fraction of the model's visible surface that the sensor saw where the model is (0..1).
