@@ -159,11 +159,10 @@ class Tracker:
     ) -> FrameResult:
         """Estimate the pose at `stamp_ns`; `init` (limb name -> limb2fixed (4, 4)) forces the start.
 
-        A track given up in this frame (the loss monitor's `loss.frames`-th bad frame in a row, a jump, a
-        collapsed support) looks for the person again in the same frame: a person found at once is
-        "reinitialised", not "lost". Only a start on the whole person counts: one on a cluster cut by the
-        view's side (a person stepping out of it) is undone, the frame stays lost and the next frames look
-        again, as before (else the person who then vanishes would be left to the bad-frame count)."""
+        A track given up in this frame (the loss monitor's `loss.frames`-th bad frame in a row, the person
+        gone, a jump, a collapsed support) looks for the person again in the same frame: a person found at
+        once is "reinitialised", not "lost". When that attempt finds nobody it is undone (the tracker's
+        state as the first attempt left it), the frame stays lost and the next frames look again."""
         t_start = self.clock()
         tracked = init is None and self._poses is not None and not self._lost
         result = self._track(stamp_ns, measurements, init)
@@ -174,7 +173,7 @@ class Tracker:
         if again.status == "lost":
             self.__dict__.clear()
             self.__dict__.update(given_up)
-            return result
+            again = result
         again.timing.seconds["total"] = self.clock() - t_start  # both attempts: the frame's cost
         return again
 
@@ -678,13 +677,10 @@ class Tracker:
         """The point (3,) lies within `_BODY_CLEAR_M` of the limbs `neck` or of the trunk's top `_SHOULDER_TOP`
         (by its length) at the poses (L, 4, 4)."""
         params = self.tables.params
-        if neck and surface_distances(point, poses[neck], params[neck]).min() < _BODY_CLEAR_M:
-            return True
         root = poses[self._root]
-        height = float((point - root[:3, 3]) @ root[:3, 2])
-        if height < (1.0 - _SHOULDER_TOP) * params[self._root, 4]:
-            return False
-        return bool(surface_distances(point, poses[[self._root]], params[[self._root]])[0] < _BODY_CLEAR_M)
+        height = float((point - root[:3, 3]) @ root[:3, 2])  # along the trunk, from its bottom
+        limbs = neck + ([self._root] if height >= (1.0 - _SHOULDER_TOP) * params[self._root, 4] else [])
+        return bool(limbs) and bool(surface_distances(point, poses[limbs], params[limbs]).min() < _BODY_CLEAR_M)
 
     def _held_features(self, poses: np.ndarray, measurements: Measurements) -> set[str]:
         """The model features (face, hands) that a 2D feature ray is associated with at the poses (L, 4, 4)."""
