@@ -98,3 +98,24 @@ def test_the_fitted_stature_stays_within_the_tolerance_of_the_measured_height(bo
     for height, tolerance in ((None, 0.04), (measured_m, None)):
         free, free_scale = _within_stature(params, stretch, body, height, tolerance)
         assert free.height_m() == pytest.approx(fitted_m) and free_scale == stretch
+
+
+@pytest.mark.parametrize("ratio", [0.94, 1.12, 1.24])
+def test_a_proportion_candidate_keeps_the_stature_and_the_girth(body, ratio):
+    from voodoo_cli.tracking.calibrate import _with_lengths
+
+    legs = ("l_upper_leg", "r_upper_leg", "l_lower_leg", "r_lower_leg")
+    model = _with_lengths(body, legs, ratio)
+    assert model.height_m() == pytest.approx(body.height_m(), abs=1e-4)
+    assert np.allclose(model.params()[:, :4], body.params()[:, :4])  # radii untouched
+    lengths = model.params()[:, 4] / body.params()[:, 4]
+    leg_rows = [body.limb_names.index(n) for n in legs]
+    others = [i for i in range(len(body.limb_names)) if i not in leg_rows]
+    # the legs against the rest of the body by `ratio`; the rest all alike
+    assert np.allclose(lengths[others], lengths[others[0]])
+    assert lengths[leg_rows] == pytest.approx(ratio * lengths[others[0]], rel=1e-9)
+    rest = {n: model.rest_limb2body()[n] for n in model.limb_names}
+    hips = model.joints_xyz(rest)["l_hip"][2]
+    base_rest = {n: body.rest_limb2body()[n] for n in body.limb_names}
+    # longer legs put the hips higher on a body of the same height
+    assert (hips - body.joints_xyz(base_rest)["l_hip"][2]) * (ratio - 1.0) > 0.0

@@ -88,7 +88,7 @@ def test_the_rerun_fingerprint_includes_calibration():
 def test_bad_calibration_settings_are_a_config_error(tmp_path):
     done = subprocess.run(
         [sys.executable, "-m", "voodoo_cli.cli", "track", str(tmp_path / "none.mcap"), "--calibrate",
-         "--set", "calibration.iterations=0"],
+         "--set", "calibration.iterations=-1"],
         capture_output=True, text=True, timeout=60,
     )  # fmt: skip
     assert done.returncode == 4

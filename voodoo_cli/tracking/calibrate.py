@@ -16,7 +16,12 @@ whole log with, plus the report that goes into the poses header (`calibration`):
 3. track the window again with the fitted body (the tracker's own height scaling off: the sizes are
    the calibration's) and repeat 2-3 `iterations` times;
 4. keep the round whose window tracking fitted best (`keep_best`): most frames tracked, then the lowest
-   median residual — so a calibration that does not help falls back to the height-scaled model.
+   median residual — so a calibration that does not help falls back to the height-scaled model;
+5. search the proportions (`proportions`, `proportion_stage` "after_fit"): from the kept round's body,
+   each search step scales its limb groups' lengths by each of its ratios (stature and girth kept), tracks
+   the window with each, and keeps the ratio nearest 1 whose median residual is within
+   `proportion_tie_rel` of the lowest. With "before_fit" the search runs after round 0 instead, and the
+   fit keeps the proportions found as its prior.
 
 The tracker reads no files: the caller (the pipeline) reads the window and passes a `make_tracker`.
 """
@@ -53,12 +58,13 @@ __all__ = [
 
 FORMAT = "voodoo-calibration-settings"
 METHOD = (
-    "voodoo shape calibration v2: track the first window_s seconds with the height-scaled body model; size "
-    "each thick limb group's girth from the width of its outline in the depth points and fit each limb "
-    "group's length (left/right pairs jointly) to the points assigned to it (signed point-to-surface "
-    "distance), the tracked joint centres and the floor, regularised toward the default "
-    "proportions (scipy.optimize.least_squares, soft-L1); re-track the window and repeat; track the log with "
-    "the best round's sizes"
+    "voodoo shape calibration v3: track the first window_s seconds with the height-scaled body model; search "
+    "the proportions (each search step scales its limb groups' lengths by each of its ratios, the window "
+    "tracked again, the best-fitting ratio nearest 1 kept); then size each thick limb group's girth from the "
+    "width of its outline in the depth points and fit each limb group's length (left/right pairs jointly) to "
+    "the points assigned to it (signed point-to-surface distance), the tracked joint centres and the floor, "
+    "regularised toward the proportions found (scipy.optimize.least_squares, soft-L1); re-track the window "
+    "and repeat; track the log with the best round's sizes"
 )
 
 
@@ -72,6 +78,16 @@ class GoodFrame:
 class ScaleBounds:
     min: float
     max: float
+
+
+@dataclass(frozen=True)
+class ProportionSearch:
+    """One step of the proportion search: the lengths of `groups` scaled together by each of `ratios`."""
+
+    name: str
+    groups: tuple[str, ...]
+    ratios: tuple[float, ...]
+    tie_rel: float | None = None  # None: the settings' proportion_tie_rel
 
 
 @dataclass(frozen=True)
@@ -89,6 +105,9 @@ class CalibrationSettings:
     scale: ScaleBounds
     fit: FitSettings
     stature_tolerance_rel: float | None = None  # fitted stature within this of the measured height (None: free)
+    proportions: tuple[ProportionSearch, ...] = ()
+    proportion_tie_rel: float = 0.01
+    proportion_stage: str = "after_fit"  # or "before_fit"
 
     def to_json(self) -> dict[str, Any]:
         return {"format": FORMAT, "version": 1, **asdict(self)}
@@ -113,6 +132,13 @@ def calibration_settings_from_json(doc: dict[str, Any], where: str = "<calibrati
         scale=ScaleBounds(**doc["scale"]),
         fit=FitSettings(**doc["fit"]),
         stature_tolerance_rel=None if doc.get("stature_tolerance_rel") is None else float(doc["stature_tolerance_rel"]),
+        proportions=tuple(
+            ProportionSearch(str(p["name"]), tuple(p["groups"]), tuple(float(r) for r in p["ratios"]),
+                             None if p.get("tie_rel") is None else float(p["tie_rel"]))
+            for p in doc.get("proportions", ())
+        ),
+        proportion_tie_rel=float(doc.get("proportion_tie_rel", 0.01)),
+        proportion_stage=str(doc.get("proportion_stage", "after_fit")),
     )
 
 
@@ -334,6 +360,68 @@ def _within_stature(params: np.ndarray, scale: float, base: BodyModel, measured_
     return resized_body(base, params, scale * factor, name=name), scale * factor
 
 
+def _with_lengths(body: BodyModel, names: Sequence[str], ratio: float) -> BodyModel:
+    """`body` with the lengths of limbs `names` times `ratio` against the others, its stature and girth kept.
+
+    All lengths are then scaled by one factor that gives the body its old height back, so the tracker's
+    height scaling treats every candidate alike, and the radii are left alone (longer legs on a person of
+    the same height are not thinner legs)."""
+    params = body.params().copy()
+    rows = [body.limb_names.index(n) for n in names]
+    params[rows, 4] *= ratio
+    height = body.height_m()
+    model = body
+    for _ in range(3):  # the stature is nearly linear in the lengths; three passes settle it to < 0.1 mm
+        model = resized_body(body, params, 1.0, name=body.name)
+        params[:, 4] *= height / model.height_m()
+    return resized_body(body, params, 1.0, name=body.name)
+
+
+def _search_proportions(
+    frames: Sequence[CalibrationFrame], body: BodyModel, first: _Round, tracker_settings: Any,
+    settings: CalibrationSettings, make_tracker: Callable[..., Any],
+) -> tuple[BodyModel, _Round | None, list[dict[str, Any]]]:  # fmt: skip
+    """The body with the proportions that track the window best, its round (None: `body` kept), a report.
+
+    `body` is the body `first` was tracked with, `tracker_settings` those it was tracked with (scaling to
+    the person's height or not). Why a search and not the size fit: the fit sizes one limb group at a time
+    against joint centres the tracker found with the old proportions, so a leg 12 cm short stays within a
+    few centimetres of where it was (docs/calibration.md "Proportions"). Tracking the window with longer
+    legs moves the hips, knees and ankles together, and the window's residual tells which legs the person
+    has. Every candidate has `body`'s stature and girth (`_with_lengths`).
+    """
+    groups = limb_groups(body)
+    skip = settings.skip_frames
+    current, current_round, report = body, first, []
+    for step in settings.proportions:
+        names = [n for g in step.groups if g in groups for n in groups[g]]
+        if not names:
+            report.append({"name": step.name, "groups": list(step.groups),
+                           "skipped": "the body model has no such limbs"})  # fmt: skip
+            continue
+        tried: list[tuple[float, BodyModel, _Round]] = [(1.0, current, current_round)]
+        for ratio in sorted(set(step.ratios) - {1.0}):
+            model = _with_lengths(current, names, ratio)
+            tried.append((ratio, model, _track_window(frames, model, tracker_settings, make_tracker)))
+        quality = [rnd.quality(skip) for _, _, rnd in tried]
+        res = [q[1] if np.isfinite(q[1]) else np.inf for q in quality]
+        tracked = [round(q[0], 2) for q in quality]
+        best = min(range(len(tried)), key=lambda i: (-tracked[i], res[i]))
+        # nearest to the proportions already found, among those that fit as well as the best
+        near = sorted(range(len(tried)), key=lambda i: abs(np.log(tried[i][0])))
+        tie = settings.proportion_tie_rel if step.tie_rel is None else step.tie_rel
+        chosen = next(i for i in near if tracked[i] >= tracked[best] and res[i] <= res[best] * (1.0 + tie))
+        ratio, current, current_round = tried[chosen]
+        report.append({
+            "name": step.name, "groups": [g for g in step.groups if g in groups],
+            "ratios": [round(r, 4) for r, _, _ in tried],
+            "tracked_pct": [round(100 * q[0], 2) for q in quality],
+            "median_residual_m": [_finite(q[1]) for q in quality],
+            "chosen_ratio": round(ratio, 4),
+        })  # fmt: skip
+    return current, (None if current is body else current_round), report
+
+
 def _body_scale(used: BodyModel, base: BodyModel) -> float:
     """The overall scale of a body relative to `base` (length-weighted mean of the length ratios)."""
     a, b = used.params()[:, 4], base.params()[:, 4]
@@ -375,25 +463,35 @@ def calibrate(
         return failed(f"the calibration window holds {len(frames)} frames, at least {settings.min_frames} needed")
     rounds = [_track_window(frames, body, tracker_settings, make_tracker)]
     models: list[BodyModel] = [rounds[0].bodies[-1]]
-    scale = _body_scale(models[0], body)
+    kinds = ["height_scaled"]
+    base, searched, proportion_report = body, None, []
+    if settings.proportion_stage == "before_fit":  # the size fit then keeps them as its prior (`base`)
+        base, searched, proportion_report = _search_proportions(frames, body, rounds[0], tracker_settings, settings,
+                                                                make_tracker)  # fmt: skip
+    if searched is not None:
+        rounds.append(searched)
+        models.append(searched.bodies[-1])
+        kinds.append("proportions")
+    scale = _body_scale(models[-1], base)
     # a tracker that measured the person's height (feet on the floor) replaced the body by a scaled copy
-    measured_height_m = models[0].height_m() if models[0] is not body else None
+    measured_height_m = models[-1].height_m() if models[-1] is not base else None
     used_frames: list[int] = []
     group_figures: dict[str, Any] = {}
     for k in range(settings.iterations):
         picked = _good_frames(rounds[-1], settings)
         if len(picked) < settings.min_frames:
-            if k == 0:
+            if k == 0 and searched is None:
                 return failed(f"only {len(picked)} good frames in the calibration window, at least "
                               f"{settings.min_frames} needed")  # fmt: skip
             break
-        params, scale, group_figures = _fit_round(rounds[-1], picked, frames, body, scale, settings)
+        params, scale, group_figures = _fit_round(rounds[-1], picked, frames, base, scale, settings)
         used_frames = [frames[i].index for i in picked]
-        model, scale = _within_stature(params, scale, body, measured_height_m, settings.stature_tolerance_rel)
+        model, scale = _within_stature(params, scale, base, measured_height_m, settings.stature_tolerance_rel)
         models.append(model)
+        kinds.append("fit")
         rounds.append(_track_window(frames, models[-1], fixed_settings, make_tracker))
     history = [
-        _round_json(k, models[k], body, r.quality(settings.skip_frames), len(_good_frames(r, settings)))
+        _round_json(k, kinds[k], models[k], body, r.quality(settings.skip_frames), len(_good_frames(r, settings)))
         for k, r in enumerate(rounds)
     ]
 
@@ -402,6 +500,19 @@ def calibrate(
     if settings.keep_best:
         key = [(-round(t, 2), res if np.isfinite(res) else np.inf) for t, res, _ in qualities]
         chosen = min(range(len(rounds)), key=lambda i: key[i])
+    if settings.proportion_stage == "after_fit":
+        # the girth is the fit's by now: a too-thick model no longer passes for other proportions
+        start_settings = fixed_settings if chosen > 0 else tracker_settings
+        _, searched, proportion_report = _search_proportions(frames, models[chosen], rounds[chosen],
+                                                             start_settings, settings, make_tracker)  # fmt: skip
+        if searched is not None:
+            rounds.append(searched)
+            models.append(searched.bodies[-1])
+            kinds.append("proportions")
+            qualities.append(searched.quality(settings.skip_frames))
+            history.append(_round_json(len(rounds) - 1, "proportions", models[-1], body, qualities[-1],
+                                       len(_good_frames(searched, settings))))  # fmt: skip
+            chosen = len(rounds) - 1
     final = models[chosen]
     limbs = {
         n: {"default": _sizes_json(body.limbs[i].params), "fitted": _sizes_json(final.limbs[i].params),
@@ -412,6 +523,7 @@ def calibrate(
         **base_report,
         "status": "calibrated" if chosen > 0 else "kept_height_scaled",
         "frames_used": used_frames,
+        "proportions": proportion_report,
         "rounds": history,
         "chosen_round": chosen,
         "scale": round(_body_scale(final, body), 4),
@@ -437,9 +549,11 @@ def _finite(v: float) -> float | None:
     return round(float(v), 5) if np.isfinite(v) else None
 
 
-def _round_json(k: int, model: BodyModel, base: BodyModel, q: tuple[float, float, float], good: int) -> dict[str, Any]:
+def _round_json(k: int, kind: str, model: BodyModel, base: BodyModel, q: tuple[float, float, float],
+                good: int) -> dict[str, Any]:  # fmt: skip
     return {
         "round": k,
+        "kind": kind,
         "scale": round(_body_scale(model, base), 4),
         "height_m": round(model.height_m(), 4),
         "tracked_pct": round(100 * q[0], 2),
