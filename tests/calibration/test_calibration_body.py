@@ -102,10 +102,10 @@ def test_the_fitted_stature_stays_within_the_tolerance_of_the_measured_height(bo
 
 @pytest.mark.parametrize("ratio", [0.94, 1.12, 1.24])
 def test_a_proportion_candidate_keeps_the_stature_and_the_girth(body, ratio):
-    from voodoo_cli.tracking.calibrate import _with_lengths
+    from voodoo_cli.tracking.calibrate_body import with_length_ratio
 
     legs = ("l_upper_leg", "r_upper_leg", "l_lower_leg", "r_lower_leg")
-    model = _with_lengths(body, legs, ratio)
+    model = with_length_ratio(body, legs, ratio)
     assert model.height_m() == pytest.approx(body.height_m(), abs=1e-4)
     assert np.allclose(model.params()[:, :4], body.params()[:, :4])  # radii untouched
     lengths = model.params()[:, 4] / body.params()[:, 4]

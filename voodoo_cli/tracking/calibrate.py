@@ -37,7 +37,7 @@ import numpy as np
 from voodoo_cli.errors import ConfigError
 from voodoo_cli.model import BodyModel
 from voodoo_cli.settings_io import deep_merge, shipped_document
-from voodoo_cli.tracking.calibrate_body import limb_groups, resized_body
+from voodoo_cli.tracking.calibrate_body import limb_groups, resized_body, with_length_ratio
 from voodoo_cli.tracking.calibrate_fit import (
     FitFrame,
     FitSettings,
@@ -360,23 +360,6 @@ def _within_stature(params: np.ndarray, scale: float, base: BodyModel, measured_
     return resized_body(base, params, scale * factor, name=name), scale * factor
 
 
-def _with_lengths(body: BodyModel, names: Sequence[str], ratio: float) -> BodyModel:
-    """`body` with the lengths of limbs `names` times `ratio` against the others, its stature and girth kept.
-
-    All lengths are then scaled by one factor that gives the body its old height back, so the tracker's
-    height scaling treats every candidate alike, and the radii are left alone (longer legs on a person of
-    the same height are not thinner legs)."""
-    params = body.params().copy()
-    rows = [body.limb_names.index(n) for n in names]
-    params[rows, 4] *= ratio
-    height = body.height_m()
-    model = body
-    for _ in range(3):  # the stature is nearly linear in the lengths; three passes settle it to < 0.1 mm
-        model = resized_body(body, params, 1.0, name=body.name)
-        params[:, 4] *= height / model.height_m()
-    return resized_body(body, params, 1.0, name=body.name)
-
-
 def _search_proportions(
     frames: Sequence[CalibrationFrame], body: BodyModel, first: _Round, tracker_settings: Any,
     settings: CalibrationSettings, make_tracker: Callable[..., Any],
@@ -388,7 +371,7 @@ def _search_proportions(
     against joint centres the tracker found with the old proportions, so a leg 12 cm short stays within a
     few centimetres of where it was (docs/calibration.md "Proportions"). Tracking the window with longer
     legs moves the hips, knees and ankles together, and the window's residual tells which legs the person
-    has. Every candidate has `body`'s stature and girth (`_with_lengths`).
+    has. Every candidate has `body`'s stature and girth (`calibrate_body.with_length_ratio`).
     """
     groups = limb_groups(body)
     skip = settings.skip_frames
@@ -401,7 +384,7 @@ def _search_proportions(
             continue
         tried: list[tuple[float, BodyModel, _Round]] = [(1.0, current, current_round)]
         for ratio in sorted(set(step.ratios) - {1.0}):
-            model = _with_lengths(current, names, ratio)
+            model = with_length_ratio(current, names, ratio)
             tried.append((ratio, model, _track_window(frames, model, tracker_settings, make_tracker)))
         quality = [rnd.quality(skip) for _, _, rnd in tried]
         res = [q[1] if np.isfinite(q[1]) else np.inf for q in quality]
@@ -441,6 +424,9 @@ def calibrate(
     stand-in with the same `track`); `tracker_settings` are the run's. Never raises for data that does not
     allow a calibration: the result says why and carries the body as given.
     """
+    # the calibration searches the proportions itself (step 5): the tracker's own search while tracking
+    # (`proportions.trials`) is off in every tracking of the window and of the log
+    run_settings, tracker_settings = tracker_settings, tracker_settings.replace({"proportions.trials": 0})
     fixed_settings = tracker_settings.replace({"init.scale_to_height": False})
     base_report: dict[str, Any] = {
         "method": METHOD,
@@ -456,7 +442,7 @@ def calibrate(
 
     def failed(reason: str) -> CalibrationResult:
         report = {**base_report, "status": "failed", "reason": reason}
-        return CalibrationResult(body, tracker_settings, report, False, (f"--calibrate: {reason}; tracking with "
+        return CalibrationResult(body, run_settings, report, False, (f"--calibrate: {reason}; tracking with "
                                                                          "the body model's sizes",))  # fmt: skip
 
     if len(frames) < settings.min_frames:

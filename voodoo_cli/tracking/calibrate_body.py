@@ -15,6 +15,7 @@ result is checked by `schemas/body-model.schema.json` like any body file.
 from __future__ import annotations
 
 import copy
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -22,7 +23,7 @@ import numpy as np
 from voodoo_cli.model import BodyModel, body_from_json
 from voodoo_cli.model.transforms import invert, pose_from_json, pose_to_json
 
-__all__ = ["limb_groups", "resized_body", "side_free_name"]
+__all__ = ["limb_groups", "resized_body", "side_free_name", "with_length_ratio"]
 
 _SIDES = ("l_", "r_", "left_", "right_")
 
@@ -99,6 +100,21 @@ def resized_body(base: BodyModel, params: np.ndarray, lateral_scale: float, name
     for n in rest:
         rest[n][2, 3] -= lowest
     return body_from_json(_with_rest(doc, rest), f"<calibrated body model {doc['name']!r}>")
+
+
+def with_length_ratio(body: BodyModel, names: Sequence[str], ratio: float) -> BodyModel:
+    """`body` with the lengths of limbs `names` times `ratio` against the others, its stature and girth kept.
+
+    All lengths are then scaled by one factor that gives the body its old height back, so the tracker's
+    height scaling treats every such body alike, and the radii are left alone (longer legs on a person of
+    the same height are not thinner legs). Used by the proportion searches (`calibrate`, `proportions`)."""
+    params = body.params().copy()
+    rows = [body.limb_names.index(n) for n in names]
+    params[rows, 4] *= ratio
+    height = body.height_m()
+    for _ in range(3):  # the stature is nearly linear in the lengths; three passes settle it to < 0.1 mm
+        params[:, 4] *= height / resized_body(body, params, 1.0, name=body.name).height_m()
+    return resized_body(body, params, 1.0, name=body.name)
 
 
 def _with_rest(doc: dict[str, Any], rest: dict[str, np.ndarray]) -> dict[str, Any]:

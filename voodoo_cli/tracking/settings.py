@@ -165,6 +165,19 @@ class Search:
 
 
 @dataclass(frozen=True)
+class Proportions:
+    trials: int = 0  # frames each leg-length ratio is tried on (0: no search, as for a settings file from before)
+    groups: tuple[str, ...] = ("upper_leg", "lower_leg")  # limb groups whose lengths are scaled together
+    ratios: tuple[float, ...] = (0.94, 1.06, 1.12, 1.18, 1.24, 1.3)
+    start_frames: int = 5  # tracked frames before the first trial (the track settles after its start)
+    tie_rel: float = 0.025  # a ratio further from 1 must fit this much (relative residual) better
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "groups", tuple(str(g) for g in self.groups))
+        object.__setattr__(self, "ratios", tuple(float(r) for r in self.ratios))
+
+
+@dataclass(frozen=True)
 class TrackerSettings:
     """All tracker parameters, grouped by loop stage (see the schema's descriptions)."""
 
@@ -180,6 +193,7 @@ class TrackerSettings:
     init: Init
     heading: Heading
     search: Search
+    proportions: Proportions = Proportions()
 
     def to_json(self) -> dict[str, Any]:
         """The settings file format (as written into every pose-sequence header)."""
@@ -210,7 +224,7 @@ def settings_from_json(doc: dict[str, Any], where: str = "<tracker settings>") -
     groups = {}
     for f in fields(TrackerSettings):
         cls = f.type if isinstance(f.type, type) else globals()[f.type]
-        groups[f.name] = cls(**doc[f.name])
+        groups[f.name] = cls(**doc.get(f.name, {}))
     return TrackerSettings(**groups)
 
 

@@ -19,6 +19,7 @@ from voodoo_cli.model.body import BodyModel
 from voodoo_cli.model.transforms import invert
 from voodoo_cli.sensors.types import Measurements
 from voodoo_cli.tracking.boxes import PointGroups, body_box_mask, candidate_pairs, downsample, resolve_overlap
+from voodoo_cli.tracking.calibrate_body import with_length_ratio
 from voodoo_cli.tracking.features import associate_rays, depth_only, sensor_limb_rows, without_rays
 from voodoo_cli.tracking.fit_quality import FieldOfView, ViewGrid, fit_score, surface_samples
 from voodoo_cli.tracking.heading import face_ray, mirror_limbs, turn_around
@@ -45,6 +46,7 @@ from voodoo_cli.tracking.limb_postures import (
 from voodoo_cli.tracking.limb_search import chains_to_search, surface_distances, unexplained_points
 from voodoo_cli.tracking.loss import LossMonitor, frame_is_bad
 from voodoo_cli.tracking.predict import predict
+from voodoo_cli.tracking.proportions import ProportionTrials
 from voodoo_cli.tracking.settings import TrackerSettings
 from voodoo_cli.tracking.skin_tone import SkinTone
 from voodoo_cli.tracking.types import STAGES, STEP_STAGES, FrameResult, FrameTiming
@@ -135,6 +137,7 @@ class Tracker:
         self._good_ns: int | None = None  # stamp of the last frame that fitted (not bad)
         self.searched = 0  # limb chains searched again while tracking (`_search_limbs`), and those replaced
         self.replaced = 0
+        self._proportions = ProportionTrials(settings.proportions, body)  # the legs' length (proportions.py)
 
     def _set_body(self, body: BodyModel) -> None:
         self.body = body
@@ -165,7 +168,14 @@ class Tracker:
         state as the first attempt left it), the frame stays lost and the next frames look again."""
         t_start = self.clock()
         tracked = init is None and self._poses is not None and not self._lost
+        trial = self._proportions.next_ratio() if tracked else None
+        before = copy.deepcopy(self.__dict__) if trial is not None else None
         result = self._track(stamp_ns, measurements, init)
+        if before is not None and result.status == "tracking":
+            self._try_proportions(trial, before, stamp_ns, measurements, result)
+            result.timing.seconds["total"] = self.clock() - t_start
+        if result.status == "tracking" and init is None:
+            self._proportions.count_tracked()
         if not (tracked and result.status == "lost" and np.asarray(measurements.points_xyz).size):
             return result
         given_up = copy.deepcopy(self.__dict__)
@@ -176,6 +186,26 @@ class Tracker:
             again = result
         again.timing.seconds["total"] = self.clock() - t_start  # both attempts: the frame's cost
         return again
+
+    def _try_proportions(self, ratio: float, before: dict, stamp_ns: int, measurements: Measurements,
+                         result: FrameResult) -> None:  # fmt: skip
+        """Track this frame again from where it started (`before`, the tracker's state then) with legs `ratio`
+        times as long (tracking/proportions.py), note the residual against `result`'s, and undo that fit;
+        once the trials decide, go on with the chosen body (and re-initialise with it)."""
+        after = self.__dict__
+        trials = self._proportions  # the same object in both states: the bookkeeping is not undone
+        self.__dict__ = before
+        limbs = trials.limbs
+        self._set_body(with_length_ratio(self.body, limbs, ratio))
+        trial = self._track(stamp_ns, measurements, None)
+        self.__dict__ = after
+        self._proportions = trials
+        # the ICP's residual (the matched points' weighted RMS distance); the two-sided fit score of the
+        # initialisation (`fit_score`, truncated at 10 cm) told no ratio from another (all within 1 %)
+        chosen = trials.record(ratio, trial.residual_m if trial.status == "tracking" else np.inf, result.residual_m)
+        if chosen is not None and chosen != 1.0:
+            self._set_body(with_length_ratio(self.body, limbs, chosen))
+            self._base_body = with_length_ratio(self._base_body, limbs, chosen)
 
     def _track(
         self, stamp_ns: int, measurements: Measurements, init: dict[str, np.ndarray] | None = None

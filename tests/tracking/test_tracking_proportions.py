@@ -1,0 +1,102 @@
+"""The leg proportions found while tracking (tracking/proportions.py): the bookkeeping, and the tracker on
+short generated logs of a long-legged motion-capture subject and of a subject with the default proportions."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from voodoo_cli.evaluation import evaluate
+from voodoo_cli.model import load_body_model
+from voodoo_cli.outputs.poses import read_pose_sequence
+from voodoo_cli.pipeline import track_log
+from voodoo_cli.pipeline_config import TrackOptions
+from voodoo_cli.sim import SimOptions, simulate_log
+from voodoo_cli.tracking.proportions import ProportionTrials
+from voodoo_cli.tracking.settings import Proportions
+
+CMU_WALK = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "bvh" / "cmu_131_01_walk.bvh"
+SETTINGS = Proportions(trials=3, ratios=(0.94, 1.12, 1.24), start_frames=2, tie_rel=0.025)
+
+
+@pytest.fixture(scope="module")
+def body():
+    return load_body_model()
+
+
+def test_the_trials_take_turns_and_start_after_the_settling_frames(body):
+    trials = ProportionTrials(SETTINGS, body)
+    assert trials.limbs == ("l_upper_leg", "r_upper_leg", "l_lower_leg", "r_lower_leg")
+    assert trials.next_ratio() is None  # the track is still settling
+    trials.count_tracked()
+    trials.count_tracked()
+    seen = []
+    for _ in range(9):
+        ratio = trials.next_ratio()
+        seen.append(ratio)
+        trials.record(ratio, 0.02, 0.02)
+    assert sorted(seen) == sorted([0.94, 1.12, 1.24] * 3)
+    assert trials.chosen == 1.0 and trials.next_ratio() is None and not trials.active
+
+
+@pytest.mark.parametrize(
+    ("scores", "chosen"),
+    [
+        ({0.94: 0.99, 1.12: 0.95, 1.24: 0.94}, 1.12),  # 1.12 within 2.5 % of the best, and nearer 1
+        ({0.94: 0.98, 1.12: 1.01, 1.24: 1.03}, 1.0),  # 2 % better is a tie: the body's own proportions
+        ({0.94: 0.96, 1.12: 1.01, 1.24: 1.03}, 0.94),
+        ({0.94: np.inf, 1.12: 0.90, 1.24: 1.2}, 1.12),  # a trial that lost the person counts as no fit
+    ],
+)
+def test_the_ratio_kept_is_the_nearest_to_1_among_the_best(body, scores, chosen):
+    trials = ProportionTrials(replace(SETTINGS, start_frames=0), body)
+    rng = np.random.default_rng(3)
+    while trials.chosen is None:
+        ratio = trials.next_ratio()
+        own = rng.uniform(0.015, 0.03)  # the frame's own residual varies; the pair's ratio is what counts
+        trials.record(ratio, own * scores[ratio], own)
+    assert trials.chosen == chosen
+    assert trials.report()["chosen_ratio"] == chosen
+
+
+def test_no_search_without_trials_or_legs(body):
+    assert not ProportionTrials(Proportions(trials=0), body).active
+    assert not ProportionTrials(replace(SETTINGS, groups=("tail",)), body).active
+
+
+def _thigh_lengths(poses: Path) -> list[float]:
+    """Per frame, the thigh's length against the trunk's (the stature is kept: both change)."""
+    limbs = [f.record["limbs"] for f in read_pose_sequence(poses).frames]
+    return [x["l_upper_leg"]["length_m"] / x["torso"]["length_m"] for x in limbs]
+
+
+OFF = (("tracker.proportions.trials", "0"),)
+
+
+@pytest.mark.skipif(not CMU_WALK.is_file(), reason=f"the CMU walk (real motion capture) is not present at {CMU_WALK}")
+def test_the_tracker_finds_a_long_legged_subjects_legs(tmp_path):
+    log = tmp_path / "cmu.mcap"
+    simulate_log(log, SimOptions(bvh_path=CMU_WALK, in_place=True, duration_s=4.0, seed=11, height_m=1.75,
+                                 laser_rate_hz=15.0))  # fmt: skip
+    plain = track_log(log, tmp_path / "plain", TrackOptions(overrides=OFF))
+    searched = track_log(log, tmp_path / "searched", TrackOptions())
+    thighs = _thigh_lengths(searched.poses_path)
+    # the trials end after 5 + 6 x 4 tracked frames: the legs grew then, and stayed (measured: 1.12 or 1.18
+    # chosen, the mean residual ratio 0.95-0.96 against 1.0 for the body's own)
+    assert thighs[-1] > 1.05 * thighs[0], (thighs[0], thighs[-1])
+    assert thighs[-1] == pytest.approx(thighs[-20])
+    assert _thigh_lengths(plain.poses_path)[-1] == pytest.approx(_thigh_lengths(plain.poses_path)[0])
+    before = float(np.nanmean(evaluate(plain.poses_path, log).errors_mm))
+    after = float(np.nanmean(evaluate(searched.poses_path, log).errors_mm))
+    assert after < before, (before, after)
+
+
+def test_a_subject_with_the_default_proportions_keeps_them(tmp_path):
+    log = tmp_path / "wave.mcap"
+    simulate_log(log, SimOptions(motion="wave", duration_s=3.0, seed=5, laser_rate_hz=15.0))
+    searched = track_log(log, tmp_path / "searched", TrackOptions())
+    thighs = _thigh_lengths(searched.poses_path)
+    assert thighs[-1] == pytest.approx(thighs[0], rel=1e-6)
