@@ -17,6 +17,8 @@ own is within `tie_rel` of the lowest; the track goes on with it, and so do re-i
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from voodoo_cli.model.body import BodyModel
@@ -36,6 +38,9 @@ class ProportionTrials:
         self.ratios = tuple(r for r in settings.ratios if r != 1.0)
         self.samples: dict[float, list[float]] = {r: [] for r in self.ratios}
         self.tracked = 0  # tracked frames seen
+        # the trial bodies, built once: a body is rebuilt through its file format and checked by the schema
+        # (about 70 ms, twice a frame's fit); keyed by the sizes of the body they vary and the ratio
+        self._variants: dict[tuple[bytes, float], BodyModel] = {}
         self.chosen: float | None = None  # decided (1.0: the body's own proportions)
 
     @property
@@ -47,6 +52,13 @@ class ProportionTrials:
         if not self.active or self.tracked < self.settings.start_frames:
             return None
         return min(self.ratios, key=lambda r: len(self.samples[r]))
+
+    def variant(self, body: BodyModel, ratio: float, build: Callable[[], BodyModel]) -> BodyModel:
+        """The trial body of `body` at `ratio`: `build()` the first time, the same body after that."""
+        key = (body.params().tobytes(), ratio)
+        if key not in self._variants:
+            self._variants[key] = build()
+        return self._variants[key]
 
     def count_tracked(self) -> None:
         self.tracked += 1

@@ -169,7 +169,9 @@ class Tracker:
         t_start = self.clock()
         tracked = init is None and self._poses is not None and not self._lost
         trial = self._proportions.next_ratio() if tracked else None
-        before = copy.deepcopy(self.__dict__) if trial is not None else None
+        # the state before the frame, for the trial; the trials' bookkeeping is shared, not copied
+        memo = {id(self._proportions): self._proportions}
+        before = copy.deepcopy(self.__dict__, memo) if trial is not None else None
         result = self._track(stamp_ns, measurements, init)
         if before is not None and result.status == "tracking":
             self._try_proportions(trial, before, stamp_ns, measurements, result)
@@ -196,7 +198,7 @@ class Tracker:
         trials = self._proportions  # the same object in both states: the bookkeeping is not undone
         self.__dict__ = before
         limbs = trials.limbs
-        self._set_body(with_length_ratio(self.body, limbs, ratio))
+        self._set_body(trials.variant(self.body, ratio, lambda: with_length_ratio(self.body, limbs, ratio)))
         trial = self._track(stamp_ns, measurements, None)
         self.__dict__ = after
         self._proportions = trials
