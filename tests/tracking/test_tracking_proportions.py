@@ -89,9 +89,9 @@ def test_the_tracker_finds_a_long_legged_subjects_legs(tmp_path):
     assert thighs[-1] > 1.05 * thighs[0], (thighs[0], thighs[-1])
     assert thighs[-1] == pytest.approx(thighs[-20])
     assert _thigh_lengths(plain.poses_path)[-1] == pytest.approx(_thigh_lengths(plain.poses_path)[0])
-    before = float(np.nanmean(evaluate(plain.poses_path, log).errors_mm))
-    after = float(np.nanmean(evaluate(searched.poses_path, log).errors_mm))
-    assert after < before, (before, after)
+    error_mm = {name: float(np.nanmean(evaluate(run.poses_path, log).errors_mm))
+                for name, run in (("without", plain), ("with", searched))}  # fmt: skip
+    assert error_mm["with"] < error_mm["without"], error_mm
 
 
 def test_a_subject_with_the_default_proportions_keeps_them(tmp_path):
