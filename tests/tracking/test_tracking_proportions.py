@@ -62,6 +62,14 @@ def test_the_ratio_kept_is_the_nearest_to_1_among_the_best(body, scores, chosen)
     assert trials.report()["chosen_ratio"] == chosen
 
 
+def test_frames_without_a_residual_give_no_sample_and_the_search_gives_up(body):
+    trials = ProportionTrials(replace(SETTINGS, start_frames=0), body)
+    for _ in range(3 * 3 * 3 - 1):
+        assert trials.record(trials.next_ratio(), 0.02, float("nan")) is None
+    assert trials.record(trials.next_ratio(), 0.02, float("nan")) == 1.0
+    assert not trials.active and all(not v for v in trials.samples.values())
+
+
 def test_no_search_without_trials_or_legs(body):
     assert not ProportionTrials(Proportions(trials=0), body).active
     assert not ProportionTrials(replace(SETTINGS, groups=("tail",)), body).active

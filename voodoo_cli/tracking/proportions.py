@@ -10,7 +10,9 @@ that is tracked is also tracked a second time, from the same start, with a body 
 and the second fit is undone. The pair's residuals differ by the proportions alone, not by the frame
 (the same points, the same start), so a few frames per ratio tell the ratios apart. Once every ratio
 has `trials` frames, the ratio kept is the one nearest 1 whose mean residual ratio against the body's
-own is within `tie_rel` of the lowest; the track goes on with it, and so do re-initialisations.
+own is within `tie_rel` of the lowest; the track goes on with it, and so do re-initialisations. Frames
+without depth points try nothing (`Tracker.track`); a search short of samples after three times its
+frames gives up (1.0).
 
 `ProportionTrials` is the bookkeeping only; the tracker runs the fits (`Tracker.track`).
 """
@@ -38,6 +40,7 @@ class ProportionTrials:
         self.ratios = tuple(r for r in settings.ratios if r != 1.0)
         self.samples: dict[float, list[float]] = {r: [] for r in self.ratios}
         self.tracked = 0  # tracked frames seen
+        self.attempts = 0  # trials run
         # the trial bodies, built once: a body is rebuilt through its file format and checked by the schema
         # (about 70 ms, twice a frame's fit); keyed by the sizes of the body they vary and the ratio
         self._variants: dict[tuple[bytes, float], BodyModel] = {}
@@ -64,10 +67,17 @@ class ProportionTrials:
         self.tracked += 1
 
     def record(self, ratio: float, score_m: float, own_score_m: float) -> float | None:
-        """Note one trial; returns the chosen ratio once every ratio has its trials (else None)."""
+        """Note one trial; returns the chosen ratio once every ratio has its trials (else None).
+
+        A frame whose own fit has no residual gives no sample; after three times the trials' frames
+        without enough samples the search gives up and keeps the body's own proportions (1.0)."""
+        self.attempts += 1
         if np.isfinite(own_score_m) and own_score_m > 0.0:  # a trial that lost the person: an infinite ratio
             self.samples[ratio].append(score_m / own_score_m)
         if min(len(v) for v in self.samples.values()) < self.settings.trials:
+            if self.attempts >= 3 * self.settings.trials * len(self.ratios):
+                self.chosen = 1.0
+                return self.chosen
             return None
         mean = {1.0: 1.0, **{r: float(np.mean(v)) for r, v in self.samples.items()}}
         best = min(mean.values())

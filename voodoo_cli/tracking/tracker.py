@@ -168,7 +168,9 @@ class Tracker:
         state as the first attempt left it), the frame stays lost and the next frames look again."""
         t_start = self.clock()
         tracked = init is None and self._poses is not None and not self._lost
-        trial = self._proportions.next_ratio() if tracked else None
+        # the legs' proportions are judged on depth points: no trial in a frame without them (2D only)
+        has_points = bool(np.asarray(measurements.points_xyz).size)
+        trial = self._proportions.next_ratio() if tracked and has_points else None
         # the state before the frame, for the trial; the trials' bookkeeping is shared, not copied
         memo = {id(self._proportions): self._proportions}
         before = copy.deepcopy(self.__dict__, memo) if trial is not None else None
