@@ -58,13 +58,13 @@ __all__ = [
 
 FORMAT = "voodoo-calibration-settings"
 METHOD = (
-    "voodoo shape calibration v3: track the first window_s seconds with the height-scaled body model; search "
-    "the proportions (each search step scales its limb groups' lengths by each of its ratios, the window "
-    "tracked again, the best-fitting ratio nearest 1 kept); then size each thick limb group's girth from the "
-    "width of its outline in the depth points and fit each limb group's length (left/right pairs jointly) to "
-    "the points assigned to it (signed point-to-surface distance), the tracked joint centres and the floor, "
-    "regularised toward the proportions found (scipy.optimize.least_squares, soft-L1); re-track the window "
-    "and repeat; track the log with the best round's sizes"
+    "voodoo shape calibration v3: track the first window_s seconds with the height-scaled body model; size "
+    "each thick limb group's girth from the width of its outline in the depth points and fit each limb "
+    "group's length (left/right pairs jointly) to the points assigned to it (signed point-to-surface "
+    "distance), the tracked joint centres and the floor, regularised toward the default proportions "
+    "(scipy.optimize.least_squares, soft-L1); re-track the window and repeat; from the best round's sizes, "
+    "search the proportions (each search step scales its limb groups' lengths by each of its ratios, the "
+    "window tracked again, the best-fitting ratio nearest 1 kept); track the log with the result"
 )
 
 
@@ -450,14 +450,18 @@ def calibrate(
     rounds = [_track_window(frames, body, tracker_settings, make_tracker)]
     models: list[BodyModel] = [rounds[0].bodies[-1]]
     kinds = ["height_scaled"]
+
+    def add_round(rnd: _Round, model: BodyModel, kind: str) -> None:
+        rounds.append(rnd)
+        models.append(model)
+        kinds.append(kind)
+
     base, searched, proportion_report = body, None, []
     if settings.proportion_stage == "before_fit":  # the size fit then keeps them as its prior (`base`)
         base, searched, proportion_report = _search_proportions(frames, body, rounds[0], tracker_settings, settings,
                                                                 make_tracker)  # fmt: skip
     if searched is not None:
-        rounds.append(searched)
-        models.append(searched.bodies[-1])
-        kinds.append("proportions")
+        add_round(searched, searched.bodies[-1], "proportions")
     scale = _body_scale(models[-1], base)
     # a tracker that measured the person's height (feet on the floor) replaced the body by a scaled copy
     measured_height_m = models[-1].height_m() if models[-1] is not base else None
@@ -473,14 +477,7 @@ def calibrate(
         params, scale, group_figures = _fit_round(rounds[-1], picked, frames, base, scale, settings)
         used_frames = [frames[i].index for i in picked]
         model, scale = _within_stature(params, scale, base, measured_height_m, settings.stature_tolerance_rel)
-        models.append(model)
-        kinds.append("fit")
-        rounds.append(_track_window(frames, models[-1], fixed_settings, make_tracker))
-    history = [
-        _round_json(k, kinds[k], models[k], body, r.quality(settings.skip_frames), len(_good_frames(r, settings)))
-        for k, r in enumerate(rounds)
-    ]
-
+        add_round(_track_window(frames, model, fixed_settings, make_tracker), model, "fit")
     qualities = [r.quality(settings.skip_frames) for r in rounds]
     chosen = len(rounds) - 1
     if settings.keep_best:
@@ -492,13 +489,11 @@ def calibrate(
         _, searched, proportion_report = _search_proportions(frames, models[chosen], rounds[chosen],
                                                              start_settings, settings, make_tracker)  # fmt: skip
         if searched is not None:
-            rounds.append(searched)
-            models.append(searched.bodies[-1])
-            kinds.append("proportions")
+            add_round(searched, searched.bodies[-1], "proportions")
             qualities.append(searched.quality(settings.skip_frames))
-            history.append(_round_json(len(rounds) - 1, "proportions", models[-1], body, qualities[-1],
-                                       len(_good_frames(searched, settings))))  # fmt: skip
             chosen = len(rounds) - 1
+    history = [_round_json(k, kinds[k], models[k], body, q, len(_good_frames(r, settings)))
+               for k, (r, q) in enumerate(zip(rounds, qualities))]  # fmt: skip
     final = models[chosen]
     limbs = {
         n: {"default": _sizes_json(body.limbs[i].params), "fitted": _sizes_json(final.limbs[i].params),

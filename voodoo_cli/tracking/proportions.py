@@ -86,7 +86,7 @@ class ProportionTrials:
         return self.chosen
 
     def report(self) -> dict:
-        """What was tried and chosen (for the log's summary)."""
+        """What was tried and chosen (a dict for reading and printing)."""
         return {
             "limbs": list(self.limbs),
             "mean_residual_ratio": {f"{r:g}": round(float(np.mean(v)), 4) for r, v in self.samples.items() if v},

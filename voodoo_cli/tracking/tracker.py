@@ -171,44 +171,44 @@ class Tracker:
         # the legs' proportions are judged on depth points: no trial in a frame without them (2D only)
         has_points = bool(np.asarray(measurements.points_xyz).size)
         trial = self._proportions.next_ratio() if tracked and has_points else None
-        # the state before the frame, for the trial; the trials' bookkeeping is shared, not copied
-        memo = {id(self._proportions): self._proportions}
-        before = copy.deepcopy(self.__dict__, memo) if trial is not None else None
+        before = self._snapshot() if trial is not None else None  # the state before the frame, for the trial
         result = self._track(stamp_ns, measurements, init)
         if before is not None and result.status == "tracking":
             self._try_proportions(trial, before, stamp_ns, measurements, result)
             result.timing.seconds["total"] = self.clock() - t_start
         if result.status == "tracking" and init is None:
             self._proportions.count_tracked()
-        if not (tracked and result.status == "lost" and np.asarray(measurements.points_xyz).size):
+        if not (tracked and result.status == "lost" and has_points):
             return result
-        given_up = copy.deepcopy(self.__dict__)
+        given_up = self._snapshot()
         again = self._track(stamp_ns, measurements, None)
         if again.status == "lost":
-            self.__dict__.clear()
-            self.__dict__.update(given_up)
+            self.__dict__ = given_up
             again = result
         again.timing.seconds["total"] = self.clock() - t_start  # both attempts: the frame's cost
         return again
+
+    def _snapshot(self) -> dict:
+        """A copy of the tracker's state to return to (`self.__dict__ = snapshot`); the proportion trials'
+        bookkeeping (and its trial bodies) is shared, not copied: an undone attempt keeps what it measured."""
+        return copy.deepcopy(self.__dict__, {id(self._proportions): self._proportions})
 
     def _try_proportions(self, ratio: float, before: dict, stamp_ns: int, measurements: Measurements,
                          result: FrameResult) -> None:  # fmt: skip
         """Track this frame again from where it started (`before`, the tracker's state then) with legs `ratio`
         times as long (tracking/proportions.py), note the residual against `result`'s, and undo that fit;
         once the trials decide, go on with the chosen body (and re-initialise with it)."""
-        after = self.__dict__
-        trials = self._proportions  # the same object in both states: the bookkeeping is not undone
-        self.__dict__ = before
+        after, trials = self.__dict__, self._proportions  # `trials` is shared by both states (`_snapshot`)
         limbs = trials.limbs
+        self.__dict__ = before
         self._set_body(trials.variant(self.body, ratio, lambda: with_length_ratio(self.body, limbs, ratio)))
         trial = self._track(stamp_ns, measurements, None)
         self.__dict__ = after
-        self._proportions = trials
         # the ICP's residual (the matched points' weighted RMS distance); the two-sided fit score of the
         # initialisation (`fit_score`, truncated at 10 cm) told no ratio from another (all within 1 %)
         chosen = trials.record(ratio, trial.residual_m if trial.status == "tracking" else np.inf, result.residual_m)
         if chosen is not None and chosen != 1.0:
-            self._set_body(with_length_ratio(self.body, limbs, chosen))
+            self._set_body(trials.variant(self.body, chosen, lambda: with_length_ratio(self.body, limbs, chosen)))
             self._base_body = with_length_ratio(self._base_body, limbs, chosen)
 
     def _track(
