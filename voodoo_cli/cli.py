@@ -324,19 +324,23 @@ def _frame_list(ctx: click.Context, param: click.Parameter, value: str | None) -
               help="Draw the 2D features the tracker got (depth-gated skin blobs, keypoints), the model "
               "feature points and which feature pulled on which.")
 @click.option("--depth", is_flag=True, help="Add a colourised depth image with the model drawn over it.")
+@click.option("--truth", type=click.Path(path_type=Path), default=None,
+              help="Also draw the true skeleton (white) from a simulated log or a truth file, as `voodoo eval` "
+              "reads it.")
 def render_command(poses: Path, log: Path, out: Path, frames: list[int] | None, every: int | None,
-                   video: Path | None, points: bool, rays: bool, depth: bool) -> None:
+                   video: Path | None, points: bool, rays: bool, depth: bool, truth: Path | None) -> None:
     """Draw the tracked model over the log's colour (and depth) images: PNGs, MP4 or GIF.
 
     \b
     Examples:
       voodoo render out/wave.poses.jsonl wave.mcap -o pics/ --frames 0,10,20 --depth
       voodoo render out/wave.poses.jsonl wave.mcap -o wave.mp4 --points --rays
+      voodoo render out/wave.poses.jsonl wave.mcap -o pics/ --every 10 --truth wave.mcap
     """
     from voodoo_cli.evaluation.render import RenderOptions, render
 
     report = render(poses, log, out, frames=frames, every=every, video=video,
-                    options=RenderOptions(points=points, rays=rays, depth=depth))
+                    options=RenderOptions(points=points, rays=rays, depth=depth), truth=truth)
     click.echo(report.to_text())
 # --- end render ---
 

@@ -14,11 +14,13 @@ from voodoo_eval_testlib import (
     STANDING,
     background_rgb,
     project,
+    truth_objects,
     write_poses,
     write_rgbd_log,
+    write_truth_jsonl,
 )
 
-from voodoo_cli.errors import ConfigError
+from voodoo_cli.errors import ConfigError, InputError
 from voodoo_cli.evaluation.overlay import Camera, assign_points_to_limbs, draw_features, project_points
 from voodoo_cli.evaluation.render import RenderOptions, render
 from voodoo_cli.ingest.types import CameraIntrinsics
@@ -118,6 +120,34 @@ def test_model_drawn_where_it_projects_and_nowhere_else(scene, tmp_path):
     assert not (changed & ~allowed).any()
     assert not changed[-20:, :].any() and not changed[:, -60:].any()
     assert changed.mean() > 0.05
+
+
+def test_the_truth_is_drawn_in_white_where_it_projects(scene, tmp_path):
+    """`--truth`: the true skeleton in white over the picture; a truth 30 cm to the side of the model shows
+    white where its joints project and the model's own picture is otherwise the same."""
+    _, log, poses = scene
+    shifted = {name: (x + 0.3, y, z) for name, (x, y, z) in STANDING.items()}
+    truth = write_truth_jsonl(tmp_path / "truth.jsonl", truth_objects(STAMPS, [shifted] * 3, frame_id="camera_optical"))
+    plain = cv2.imread(render(poses, log, tmp_path / "plain", frames=[1]).pictures[0])
+    drawn = cv2.imread(render(poses, log, tmp_path / "truth", frames=[1], truth=truth).pictures[0])
+    white = np.all(drawn >= 250, axis=2) & ~np.all(plain >= 250, axis=2)
+    for name in ("l_knee", "r_radiocarpal", "skullbase"):
+        u, v = project(shifted[name])
+        assert white[v - 7 : v + 8, u - 7 : u + 8].any(), name  # the ring around the joint
+    far = np.array([project(p) for p in shifted.values()])
+    beyond = np.ones_like(white)
+    beyond[far[:, 1].min() - 10 : far[:, 1].max() + 10, far[:, 0].min() - 10 : far[:, 0].max() + 10] = False
+    assert not (white & beyond).any()
+    other = write_truth_jsonl(tmp_path / "other.jsonl", truth_objects(STAMPS, [shifted] * 3, frame_id="map"))
+    with pytest.raises(InputError, match="frame_id"):
+        render(poses, log, tmp_path / "x", frames=[1], truth=other)
+    run = subprocess.run(
+        [sys.executable, "-m", "voodoo_cli.cli", "render", str(poses), str(log), "-o", str(tmp_path / "cli"),
+         "--frames", "1", "--truth", str(truth)],
+        capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    assert np.array_equal(cv2.imread(str(tmp_path / "cli" / "person.frame00001.png")), drawn)
 
 
 def test_videos_are_written_and_readable(scene, tmp_path):

@@ -25,6 +25,7 @@ __all__ = [
     "draw_label",
     "draw_model",
     "draw_points",
+    "draw_truth",
     "limb_colour",
     "limb_rings_fixed",
     "project_points",
@@ -55,6 +56,7 @@ _SKELETON_PARENTS: dict[str, tuple[str, ...]] = {
 _LEFT, _RIGHT, _CENTRE, _OTHER = (230, 140, 40), (50, 60, 230), (60, 190, 60), (0, 200, 230)
 UNASSIGNED_BGR = (170, 170, 170)
 JOINT_BGR = (255, 255, 255)
+TRUTH_BGR = (255, 255, 255)  # the truth skeleton: white, thin, hollow joints (the model's are filled)
 FEATURE_BGR = (0, 255, 255)
 
 
@@ -178,6 +180,31 @@ def draw_model(
         centre = tuple(int(v) for v in np.rint(p))
         cv2.circle(image, centre, radius, limb_colour(name), -1, cv2.LINE_AA)
         cv2.circle(image, centre, radius, JOINT_BGR, 1, cv2.LINE_AA)
+    return image
+
+
+def draw_truth(
+    image: np.ndarray, joints_xyz: dict[str, np.ndarray], camera: Camera, *, scale: float = 1.0
+) -> np.ndarray:
+    """Draw a ground-truth skeleton (joint name -> (3,) fixed frame) over `image` (BGR (H, W, 3) uint8,
+    modified in place and returned): white bones and hollow joint rings, so that the model's filled,
+    coloured joints stay readable on top of or beside it. Joints behind the camera are left out."""
+    import cv2
+
+    names = list(joints_xyz)
+    if not names:
+        return image
+    uv, in_front = project_points(np.array([joints_xyz[n] for n in names], dtype=float), camera)
+    where = {n: uv[i] for i, n in enumerate(names) if in_front[i] and _finite_pixels(uv[i], image.shape)}
+    thickness = max(1, round(scale))
+    for child, parents in _SKELETON_PARENTS.items():
+        parent = next((p for p in parents if p in where), None)
+        if child in where and parent is not None:
+            a, b = (tuple(int(v) for v in np.rint(where[n])) for n in (parent, child))
+            cv2.line(image, a, b, TRUTH_BGR, thickness, cv2.LINE_AA)
+    radius = max(4, round(6 * scale))
+    for p in where.values():
+        cv2.circle(image, tuple(int(v) for v in np.rint(p)), radius, TRUTH_BGR, thickness, cv2.LINE_AA)
     return image
 
 

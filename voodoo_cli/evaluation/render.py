@@ -32,6 +32,7 @@ from voodoo_cli.evaluation.overlay import (
     draw_label,
     draw_model,
     draw_points,
+    draw_truth,
     limb_colour,
     project_points,
 )
@@ -194,11 +195,14 @@ def _panel(
     header: dict[str, Any],
     options: RenderOptions,
     features: FeatureOverlay | None,
+    truth_xyz: dict[str, np.ndarray] | None = None,
 ) -> np.ndarray:
     image = base_bgr.copy()
     limbs = pose.record["limbs"]
     scale = image.shape[1] / 640
     draw_model(image, limbs, pose.joints_xyz, camera, scale=scale)
+    if truth_xyz:
+        draw_truth(image, truth_xyz, camera, scale=scale)
     if options.points:
         points = frame.depth.points_fixed_xyz
         owner = assign_points_to_limbs(points, limbs)
@@ -223,10 +227,12 @@ def compose_picture(
     options: RenderOptions,
     feature_source: _Features | None = None,
     label: str | None = None,
+    truth_xyz: dict[str, np.ndarray] | None = None,
 ) -> np.ndarray | None:
     """The BGR picture of one frame: colour panel (and depth panel), model and overlays drawn, `label`
-    (default: frame index, status, ICP steps) on top. None when the frame has neither a colour image
-    nor a calibrated organized depth image."""
+    (default: frame index, status, ICP steps) on top; `truth_xyz` (joint name -> (3,) fixed frame) the
+    ground-truth skeleton drawn over every panel. None when the frame has neither a colour image nor a
+    calibrated organized depth image."""
     import cv2
 
     panels = []
@@ -237,7 +243,7 @@ def compose_picture(
         features = None
         if options.rays:
             features = (feature_source or _Features(header))(frame, pose, camera)
-        panels.append(_panel(base, camera, frame, pose, header, options, features))
+        panels.append(_panel(base, camera, frame, pose, header, options, features, truth_xyz))
     depth = frame.depth
     if (options.depth or not panels) and depth.intrinsics is not None:
         depth_m = depth_image(depth)
@@ -245,7 +251,8 @@ def compose_picture(
             camera = Camera(depth.intrinsics, depth.sensor2fixed)
             # The depth panel shows every depth point already: no point overlay to hide its colours.
             depth_options = RenderOptions(points=False, rays=False, depth=True)
-            panels.append(_panel(colourise_depth(depth_m), camera, frame, pose, header, depth_options, None))
+            panels.append(_panel(colourise_depth(depth_m), camera, frame, pose, header, depth_options, None,
+                                 truth_xyz))  # fmt: skip
     if not panels:
         return None
     height = panels[0].shape[0]
@@ -359,6 +366,33 @@ def _write_png(path: Path, picture: np.ndarray) -> None:
         handle.write(data.tobytes())
 
 
+def _truth_lookup(poses: PoseSequence, truth_path: str | os.PathLike[str]):
+    """A function (pose stamp ns, tolerance ns) -> the truth joints nearest that stamp within the
+    tolerance (joint name -> (3,) fixed frame), or None. The truth must be in the poses' frame."""
+    from voodoo_cli.evaluation.truth import read_truth
+
+    frames = read_truth(truth_path)
+    if not frames:
+        raise InputError("has no ground-truth frames", path=truth_path)
+    frame_ids = sorted({f.frame_id for f in frames if f.frame_id})
+    if any(fid != poses.frame_id for fid in frame_ids):
+        raise InputError(
+            f"truth frame_id {', '.join(repr(f) for f in frame_ids)} differs from the poses' frame_id "
+            f"{poses.frame_id!r}; both must be in the same frame",
+            path=truth_path,
+        )
+    frames = sorted(frames, key=lambda f: f.stamp_ns)
+    stamps = np.array([f.stamp_ns for f in frames], dtype=np.int64)
+
+    def at(t_ns: int, tolerance_ns: int) -> dict[str, np.ndarray] | None:
+        hit = int(match_by_time(np.array([t_ns]), stamps, tolerance_ns)[0])
+        if hit < 0:
+            return None
+        return {name: np.asarray(xyz, dtype=float) for name, xyz in frames[hit].joints_xyz.items()}
+
+    return at
+
+
 def render(
     poses_path: str | os.PathLike[str],
     log_path: str | os.PathLike[str],
@@ -369,17 +403,21 @@ def render(
     video: str | os.PathLike[str] | None = None,
     options: RenderOptions = RenderOptions(),
     log_frames: Iterator[Frame] | None = None,
+    truth: str | os.PathLike[str] | None = None,
 ) -> RenderReport:
     """Draw the pose sequence at `poses_path` over the log at `log_path`.
 
     `out` is a directory for one PNG per chosen frame (`NAME.frame00012.png`), or a path ending in
     .mp4 / .gif for a video of the chosen frames. `video` adds a video besides the PNGs. Frames are
     chosen by pose frame index (`frames`) or every N-th pose frame (`every`); default all.
-    `log_frames` replaces reading the log (tests, callers that already hold the frames).
+    `log_frames` replaces reading the log (tests, callers that already hold the frames). `truth` (a
+    simulated log or a truth file, as `voodoo eval --truth` reads it) adds the true skeleton, matched
+    to each pose frame by stamp like `voodoo eval` does.
     """
     poses = read_pose_sequence(poses_path)
     if not poses.frames:
         raise InputError("has no frames to render", path=poses_path)
+    truth_at = _truth_lookup(poses, truth) if truth is not None else None
     out = Path(out)
     video_path = Path(video) if video is not None else None
     picture_dir: Path | None = out
@@ -417,7 +455,8 @@ def render(
                 f"frame {pose.index}  t={(pose.t_ns - int(pose_t[0])) / 1e9:.2f} s  {pose.status}"
                 f"  ICP {pose.record.get('icp_steps', '?')}"
             )
-            picture = compose_picture(frame, pose, poses.header, options, feature_source, label)
+            truth_xyz = truth_at(pose.t_ns, tolerance) if truth_at is not None else None
+            picture = compose_picture(frame, pose, poses.header, options, feature_source, label, truth_xyz)
             done.add(hit)
             if picture is None:
                 no_camera += 1
