@@ -240,6 +240,19 @@ def _choose_joints(
     return list(dict.fromkeys(joints))
 
 
+def check_truth_frame(truth: list[TruthFrame], poses: PoseSequence, truth_path: str | os.PathLike[str]) -> str:
+    """The frame_id the truth names ("" when none does); `InputError` naming `truth_path` unless every truth
+    frame that names one names the poses'."""
+    frame_ids = sorted({f.frame_id for f in truth if f.frame_id})
+    if any(fid != poses.frame_id for fid in frame_ids):
+        raise InputError(
+            f"truth frame_id {', '.join(repr(f) for f in frame_ids)} differs from the poses' frame_id "
+            f"{poses.frame_id!r} ({poses.path}); both must be in the same frame",
+            path=truth_path,
+        )
+    return frame_ids[0] if frame_ids else ""
+
+
 def evaluate_sequences(
     poses: PoseSequence,
     truth: list[TruthFrame],
@@ -249,13 +262,7 @@ def evaluate_sequences(
     tolerance_ns: int | None = None,
 ) -> EvalReport:
     """Evaluate a read pose sequence against truth frames (sorted by stamp); see `evaluate`."""
-    frame_ids = sorted({f.frame_id for f in truth if f.frame_id})
-    if any(fid != poses.frame_id for fid in frame_ids):
-        raise InputError(
-            f"truth frame_id {', '.join(repr(f) for f in frame_ids)} differs from the poses' frame_id "
-            f"{poses.frame_id!r} ({poses.path}); both must be in the same frame",
-            path=truth_path,
-        )
+    truth_frame_id = check_truth_frame(truth, poses, truth_path)
     names = _choose_joints(poses, truth, joints, truth_path)
     pose_t = poses.times_ns()
     truth_t = np.array([f.stamp_ns for f in truth], dtype=np.int64)
@@ -312,7 +319,7 @@ def evaluate_sequences(
         poses_path=poses.path,
         truth_path=str(truth_path),
         frame_id=poses.frame_id,
-        truth_frame_id=frame_ids[0] if frame_ids else "",
+        truth_frame_id=truth_frame_id,
         joints=tuple(names),
         tolerance_ns=int(tolerance_ns),
         n_pose_frames=len(poses.frames),

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from voodoo_cli.errors import ConfigError, ExportError, InputError
-from voodoo_cli.evaluation.metrics import match_by_time
+from voodoo_cli.evaluation.metrics import check_truth_frame, match_by_time
 from voodoo_cli.evaluation.overlay import (
     UNASSIGNED_BGR,
     Camera,
@@ -374,13 +374,7 @@ def _truth_lookup(poses: PoseSequence, truth_path: str | os.PathLike[str]):
     frames = read_truth(truth_path)
     if not frames:
         raise InputError("has no ground-truth frames", path=truth_path)
-    frame_ids = sorted({f.frame_id for f in frames if f.frame_id})
-    if any(fid != poses.frame_id for fid in frame_ids):
-        raise InputError(
-            f"truth frame_id {', '.join(repr(f) for f in frame_ids)} differs from the poses' frame_id "
-            f"{poses.frame_id!r}; both must be in the same frame",
-            path=truth_path,
-        )
+    check_truth_frame(frames, poses, truth_path)
     frames = sorted(frames, key=lambda f: f.stamp_ns)
     stamps = np.array([f.stamp_ns for f in frames], dtype=np.int64)
 
