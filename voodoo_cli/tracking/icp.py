@@ -47,6 +47,9 @@ class BodyTables:
     # in the parent's frame; a zero column for the root
     joint_in_limb: np.ndarray
     joint_in_parent: np.ndarray
+    # (L, 4, 4) each limb's rest pose in its parent's frame (identity for the root): the posture a limb
+    # without data relaxes to (`Joints.posture_relax`)
+    rest_in_parent: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4)))
     feet: np.ndarray = field(default_factory=lambda: np.zeros(0, np.intp))  # lower legs: their far end is a sole
     hinge_limits: HingeLimits | None = None  # hinges with a flexion range
     swing_limits: SwingLimits | None = None  # joints with a swing range (the hips)
@@ -67,6 +70,10 @@ def body_tables(body: BodyModel, settings: TrackerSettings) -> BodyTables:
     pts[:, 3, 2] = params[:, 4]
     parent = np.array([-1 if b.parent is None else body.limb_names.index(b.parent) for b in body.limbs], np.intp)
     joint_in_limb, joint_in_parent = _parent_joints(body)
+    rest = body.rest_limb2body()
+    rest_in_parent = np.stack([
+        np.eye(4) if b.parent is None else invert(rest[b.parent]) @ rest[b.name] for b in body.limbs
+    ])  # fmt: skip
     return BodyTables(
         names=body.limb_names,
         params=params,
@@ -82,6 +89,7 @@ def body_tables(body: BodyModel, settings: TrackerSettings) -> BodyTables:
         swing_limits=SwingLimits.of(body),
         joint_in_limb=joint_in_limb,
         joint_in_parent=joint_in_parent,
+        rest_in_parent=rest_in_parent,
     )
 
 
@@ -156,6 +164,12 @@ def _to_limb(R: np.ndarray, t: np.ndarray, limb: np.ndarray, p: np.ndarray) -> n
                      Rg[2] * d0 + Rg[5] * d1 + Rg[8] * d2])  # fmt: skip
 
 
+def _turn_towards(R_from: np.ndarray, R_to: np.ndarray, share: float) -> np.ndarray:
+    """(P, 3, 3) rotations `share` (0..1) of the way from `R_from` to `R_to` (P, 3, 3), along the shortest turn."""
+    step = Rotation.from_matrix(np.swapaxes(R_from, -1, -2) @ R_to).as_rotvec() * share
+    return R_from @ Rotation.from_rotvec(step).as_matrix()
+
+
 def _as_transforms(R: np.ndarray, t: np.ndarray) -> np.ndarray:
     out = np.zeros((R.shape[0], 4, 4))
     out[:, :3, :3] = R
@@ -208,6 +222,12 @@ def run_icp(
     posture_limb = np.flatnonzero(has_parent[tables.hold_limb])
     parent_rows = tables.parent[has_parent]
     start_rel = invert(limb2fixed[parent_rows]) @ limb2fixed[has_parent]  # (P, 4, 4) limb in parent
+    relax = settings.joints.posture_relax
+    if relax > 0 and tables.rest_in_parent.shape[0] == L:
+        # ... turned part of the way to its rest posture: a limb that leaves the view (a shin below a near
+        # camera's view) drifts with the prediction and would otherwise keep a folded guess for good
+        start_rel = start_rel.copy()
+        start_rel[:, :3, :3] = _turn_towards(start_rel[:, :3, :3], tables.rest_in_parent[has_parent, :3, :3], relax)
     # ... hinged at its joint: the start's gap between the limb's and the parent's joint points is not
     # carried along (a hidden arm kept a gap of the start frame after frame, and its band, always
     # stretched, twisted the torso toward it: 22 degrees in one profile frame of cmu_walk-N fitted from the truth)

@@ -76,6 +76,9 @@ class Joints:
     # "own" (paper: a limb's band rows scale with its own measured weight) | "weaker": the root's rows with
     # the smaller of its and the neighbour's (a hidden arm's guessed place does not turn the torso)
     root_band_weight: str = "own"
+    # the posture a limb short of data keeps: its start posture (relative to its parent) turned this share
+    # of the way to its rest posture, every frame (0, as for an older settings file: the start's)
+    posture_relax: float = 0.0
 
     @property
     def artificial_per_measured(self) -> float:

@@ -103,6 +103,10 @@ class Tracker:
         # initialisation fits the paper's bands (`joints.root_band_weight` "own"): a model started off the
         # person is dragged onto it by its limbs; tracking keeps the configured weight
         self._init_settings = replace(settings, joints=replace(settings.joints, root_band_weight="own"))
+        # a frame of 2D features only has no limb with depth data: relaxing every limb toward its rest posture
+        # would only fight the hand and face rays (the waving arm of the 2D-only wave hung down: wrists 253 ->
+        # 447 mm), so such frames keep the start's postures
+        self._rays_settings = replace(settings, joints=replace(settings.joints, posture_relax=0.0))
         self.up_fixed = np.asarray(up_fixed, dtype=float) / np.linalg.norm(up_fixed)
         self.clock = clock
         self._base_body = body  # as given: every (re)initialisation scales this one to the person
@@ -278,7 +282,8 @@ class Tracker:
                 measurements = self._keep_skin_tone(as_seen)
         frame, counts, seconds = self.prepare_frame(points, weights, measurements, start)
 
-        result = run_icp(start, frame, self.tables, self._init_settings if initialising else s,
+        step_settings = self._init_settings if initialising else (self._rays_settings if rays_only else s)
+        result = run_icp(start, frame, self.tables, step_settings,
                          s.icp.init_steps if initialising else s.icp.max_steps, self.clock)  # fmt: skip
         poses = result.limb2fixed
         support = self._support(points, poses)
