@@ -18,7 +18,7 @@ from voodoo_eval_testlib import (
     write_truth_log,
 )
 
-from voodoo_cli.errors import ConfigError, InputError
+from voodoo_cli.errors import ConfigError, InputError, LogFormatError
 from voodoo_cli.evaluation import evaluate, read_truth, run_eval
 from voodoo_cli.evaluation.metrics import joint_group, match_by_time
 
@@ -152,6 +152,36 @@ def test_bad_truth_files(tmp_path, name, content, message):
     path.write_bytes(content.encode("latin-1"))
     with pytest.raises(InputError, match=message):
         read_truth(path)
+
+
+def test_a_log_cut_short_gives_the_truth_before_the_cut(tmp_path):
+    """A simulated log cut mid-file (a recorder killed, a cut download) has no summary: its truth is read
+    record by record up to the cut, as `voodoo track` reads its sensor data (before, the whole file was
+    refused as "not a readable MCAP log"); a file cut before any truth is still refused in one line."""
+    from mcap.writer import Writer
+
+    path = tmp_path / "truth.mcap"
+    stamps = [T0 + i * PERIOD for i in range(60)]
+    objects = truth_objects(stamps, [STANDING] * 60)
+    with open(path, "wb") as handle:
+        writer = Writer(handle, chunk_size=4096)  # many chunks, as a real log has
+        writer.start(profile="", library="voodoo-tests")
+        schema = writer.register_schema(name="voodoo.GroundTruth", encoding="jsonschema", data=b"{}")
+        channel = writer.register_channel(topic="/voodoo/ground_truth", message_encoding="json", schema_id=schema)
+        for obj in objects:
+            t = int(obj["timestamp_ns"])
+            writer.add_message(channel, log_time=t, publish_time=t, data=json.dumps(obj).encode())
+        writer.finish()
+    data = path.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) // 2])
+    frames = read_truth(cut)
+    assert 20 <= len(frames) < 60
+    assert [f.stamp_ns for f in frames] == stamps[: len(frames)]
+    assert frames[-1].joints_xyz["l_knee"] == pytest.approx(STANDING["l_knee"])
+    cut.write_bytes(data[:200])
+    with pytest.raises(LogFormatError, match=r"not a readable MCAP log.*truncated"):
+        read_truth(cut)
 
 
 def test_log_without_truth_channel(tmp_path):

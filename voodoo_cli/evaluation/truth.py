@@ -19,7 +19,6 @@ import io
 import json
 import math
 import os
-import struct
 from pathlib import Path
 from typing import Any
 
@@ -72,62 +71,56 @@ def truth_from_records(records: list[Any], path: str | os.PathLike[str], where: 
     return sorted(frames, key=lambda f: f.stamp_ns)
 
 
-def _truth_topics(reader) -> list[str]:
-    """Truth channels by schema name, not topic (DESIGN.md); the documented topic when there is no
-    summary (a truncated file) or no channel of that schema."""
-    from mcap.exceptions import McapError
-
-    try:
-        summary = reader.get_summary()
-    except (McapError, OSError, ValueError, EOFError, struct.error):
-        summary = None
-    if summary is None:
-        return [TRUTH_TOPIC]
-    by_schema = [
-        ch.topic
-        for ch in summary.channels.values()
-        if ch.schema_id in summary.schemas and summary.schemas[ch.schema_id].name == TRUTH_SCHEMA_NAME
-    ]
+def _truth_topics(source) -> list[str]:
+    """Truth channels by schema name, not topic (DESIGN.md); the documented topic when no channel has
+    that schema."""
+    by_schema = sorted({
+        ch.topic for ch in source.channels.values()
+        if (schema := source.schema_of(ch)) is not None and schema.name == TRUTH_SCHEMA_NAME
+    })  # fmt: skip
     return by_schema or [TRUTH_TOPIC]
 
 
 def _read_mcap(path: Path) -> list[TruthFrame]:
-    from mcap.exceptions import McapError
-    from mcap.reader import make_reader
+    """The truth messages of an MCAP log, read like the sensor data (`ingest.source.McapSource`): a file
+    cut short or damaged at its end (no summary) is read record by record up to the first broken record,
+    and the truth before it is used."""
+    from voodoo_cli.ingest.problems import ProblemSink
+    from voodoo_cli.ingest.source import McapSource
 
-    frames: list[TruthFrame] = []
+    sink = ProblemSink(str(path))
     try:
-        handle = open(path, "rb")
+        source = McapSource.open(path, sink)
+        raws = source.messages(topics=_truth_topics(source), sink=sink)
+        frames: list[TruthFrame] = []
+        for raw in raws:
+            channel, message = raw.channel, raw.message
+            if channel.message_encoding != "json":
+                raise InputError(
+                    f"truth channel {channel.topic} has message encoding {channel.message_encoding!r}, "
+                    "expected 'json'",
+                    path=path,
+                )
+            try:
+                obj = json.loads(message.data)
+            except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+                raise InputError(
+                    f"truth message at log time {message.log_time} on {channel.topic} is not JSON ({exc})",
+                    path=path,
+                ) from None
+            frames.append(_truth_frame(obj, path, f"truth message at log time {message.log_time}"))
     except OSError as exc:
         raise InputError(f"cannot read: {exc.strerror or exc}", path=path) from exc
-    with handle:
-        try:
-            reader = make_reader(handle)
-            for _schema, channel, message in reader.iter_messages(topics=_truth_topics(reader), log_time_order=False):
-                if channel.message_encoding != "json":
-                    raise InputError(
-                        f"truth channel {channel.topic} has message encoding {channel.message_encoding!r}, "
-                        "expected 'json'",
-                        path=path,
-                    )
-                try:
-                    obj = json.loads(message.data)
-                except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-                    raise InputError(
-                        f"truth message at log time {message.log_time} on {channel.topic} is not JSON ({exc})",
-                        path=path,
-                    ) from None
-                frames.append(_truth_frame(obj, path, f"truth message at log time {message.log_time}"))
-        except (McapError, OSError, ValueError, EOFError, struct.error) as exc:
-            if not frames:
-                raise LogFormatError(f"is not a readable MCAP log ({type(exc).__name__}: {exc})", path=path) from None
-            # A truncated or corrupt tail: keep what was read (DESIGN.md: use whatever could be read).
+    broken = [p.message for p in sink.problems if p.severity == "error"]
     if not frames:
+        if broken:
+            raise LogFormatError(f"is not a readable MCAP log ({broken[0]})", path=path)
         raise InputError(
             f"has no ground truth: no messages on a {TRUTH_SCHEMA_NAME} channel (topic {TRUTH_TOPIC}); "
             "logs made by `voodoo simulate` have one",
             path=path,
         )
+    # a truncated or corrupt tail: the truth read before it is kept (DESIGN.md: use whatever could be read)
     return sorted(frames, key=lambda f: f.stamp_ns)
 
 
