@@ -371,11 +371,8 @@ def _truth_lookup(poses: PoseSequence, truth_path: str | os.PathLike[str]):
     tolerance (joint name -> (3,) fixed frame), or None. The truth must be in the poses' frame."""
     from voodoo_cli.evaluation.truth import read_truth
 
-    frames = read_truth(truth_path)
-    if not frames:
-        raise InputError("has no ground-truth frames", path=truth_path)
+    frames = read_truth(truth_path)  # never empty, sorted by stamp
     check_truth_frame(frames, poses, truth_path)
-    frames = sorted(frames, key=lambda f: f.stamp_ns)
     stamps = np.array([f.stamp_ns for f in frames], dtype=np.int64)
 
     def at(t_ns: int, tolerance_ns: int) -> dict[str, np.ndarray] | None:

@@ -49,7 +49,7 @@ class BodyTables:
     joint_in_parent: np.ndarray
     # (L, 4, 4) each limb's rest pose in its parent's frame (identity for the root): the posture a limb
     # without data relaxes to (`Joints.posture_relax`)
-    rest_in_parent: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4)))
+    rest_in_parent: np.ndarray
     feet: np.ndarray = field(default_factory=lambda: np.zeros(0, np.intp))  # lower legs: their far end is a sole
     hinge_limits: HingeLimits | None = None  # hinges with a flexion range
     swing_limits: SwingLimits | None = None  # joints with a swing range (the hips)
@@ -223,7 +223,7 @@ def run_icp(
     parent_rows = tables.parent[has_parent]
     start_rel = invert(limb2fixed[parent_rows]) @ limb2fixed[has_parent]  # (P, 4, 4) limb in parent
     relax = settings.joints.posture_relax
-    if relax > 0 and tables.rest_in_parent.shape[0] == L:
+    if relax > 0:
         # ... turned part of the way to its rest posture: a limb that leaves the view (a shin below a near
         # camera's view) drifts with the prediction and would otherwise keep a folded guess for good
         start_rel = start_rel.copy()
