@@ -6,7 +6,8 @@
 Every log is tracked five times in the same process: the baseline (ToF only, `--sensors tof`), all
 sensors at the paper's at most 6 ICP steps a frame (`--set tracker.icp.max_steps=6`; the default is 20),
 all sensors without the limb search (`--set tracker.search.min_unexplained=0`), all sensors without the
-proportion trials of the first seconds (`--set tracker.proportions.trials=0`; 24 frames fitted twice) and
+proportion trials of the first seconds (`--set tracker.proportions.trials=0`; 20 frames fitted twice with
+the camera, 24 without) and
 all sensors (the default). The figures are ratios against the baseline of the same run, so they compare across
 machines; absolute frames per second are printed too. Per-stage figures are medians over the frames of
 the timing CSV the run wrote (milliseconds per frame), and per ICP step from the steps CSV. The limb

@@ -1,5 +1,6 @@
-"""The leg proportions found while tracking (tracking/proportions.py): the bookkeeping, and the tracker on
-short generated logs of a long-legged motion-capture subject and of a subject with the default proportions."""
+"""The leg proportions found while tracking (tracking/proportions.py): the shoulder gap on posed bodies, the
+bookkeeping and both rules, and the tracker on short generated logs of a long-legged motion-capture subject
+and of a subject with the default proportions."""
 
 from __future__ import annotations
 
@@ -15,8 +16,9 @@ from voodoo_cli.outputs.poses import read_pose_sequence
 from voodoo_cli.pipeline import track_log
 from voodoo_cli.pipeline_config import TrackOptions
 from voodoo_cli.sim import SimOptions, simulate_log
-from voodoo_cli.tracking.proportions import ProportionTrials
-from voodoo_cli.tracking.settings import Proportions
+from voodoo_cli.tracking.icp import body_tables
+from voodoo_cli.tracking.proportions import ProportionTrials, shoulder_gap_m
+from voodoo_cli.tracking.settings import Proportions, load_settings
 
 CMU_WALK = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "bvh" / "cmu_131_01_walk.bvh"
 SETTINGS = Proportions(trials=3, ratios=(0.94, 1.12, 1.24), start_frames=2, tie_rel=0.025)
@@ -62,6 +64,86 @@ def test_the_ratio_kept_is_the_nearest_to_1_among_the_best(body, scores, chosen)
     assert trials.report()["chosen_ratio"] == chosen
 
 
+def _rest_poses(body, yaw_rad: float, xyz) -> np.ndarray:
+    """(L, 4, 4) the rest posture turned by `yaw_rad` about z and moved to `xyz` (fixed frame)."""
+    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
+    place = np.eye(4)
+    place[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+    place[:3, 3] = xyz
+    rest = body.rest_limb2body()
+    return np.stack([place @ rest[n] for n in body.limb_names])
+
+
+def test_the_shoulder_gap_is_zero_at_rest_and_follows_the_arms_along_the_torso(body):
+    tables = body_tables(body, load_settings())
+    arms = [body.limb_names.index(n) for n in ("l_upper_arm", "r_upper_arm")]
+    args = (tables.joint_in_limb, tables.joint_in_parent, tables.parent, arms)
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        poses = _rest_poses(body, rng.uniform(-np.pi, np.pi), rng.uniform(-3, 3, 3))
+        assert shoulder_gap_m(poses, *args) == pytest.approx(0.0, abs=1e-12)
+        moved = poses.copy()
+        up_torso = poses[body.limb_names.index("torso"), :3, 2]
+        moved[arms[0], :3, 3] += 0.008 * up_torso  # one arm 8 mm up the torso's axis: the mean gap 4 mm
+        side = np.cross(up_torso, rng.normal(size=3))
+        moved[arms[1], :3, 3] += 0.02 * side / np.linalg.norm(side)  # across the axis: no gap along it
+        assert shoulder_gap_m(moved, *args) == pytest.approx(0.004, abs=1e-9)
+
+
+SHOULDERS = replace(SETTINGS, ratios=(1.06, 1.12, 1.24), start_frames=0, rule="shoulders", shoulder_above_m=-0.003)
+
+
+@pytest.mark.parametrize(
+    ("own_mm", "change_mm", "chosen"),
+    [
+        (4.0, {1.06: -1.0, 1.12: -3.0, 1.24: -8.0}, 1.12),  # expected 3, 1, -4 mm: 1.24 is the first below -3
+        (-1.0, {1.06: -3.0, 1.12: -6.0, 1.24: -9.0}, 1.0),  # the default subject: short of -3 at once
+        (2.0, {1.06: -1.0, 1.12: -8.0, 1.24: -1.0}, 1.06),  # the scan stops at the first ratio below
+        (6.0, {1.06: -1.0, 1.12: -2.0, 1.24: -4.0}, 1.24),
+    ],
+)
+def test_the_shoulder_rule_keeps_the_longest_legs_whose_arms_still_hang_high(body, own_mm, change_mm, chosen):
+    trials = ProportionTrials(SHOULDERS, body)
+    rng = np.random.default_rng(5)
+    while trials.chosen is None:
+        ratio = trials.next_ratio()
+        own = own_mm * 1e-3 + rng.normal(0.0, 0.002)  # the frame's own gap varies; the pair's change counts
+        trials.record(ratio, 0.02, 0.02, own + change_mm[ratio] * 1e-3, own)
+    # the own gaps' median is near `own_mm`: with 9 frames of 2 mm noise the expected gaps here lie at
+    # least 1 mm from the threshold
+    assert trials.chosen == chosen
+    report = trials.report()
+    assert report["rule"] == "shoulders" and report["chosen_ratio"] == chosen
+    assert report["mean_shoulder_gap_change_m"]["1.12"] == pytest.approx(change_mm[1.12] * 1e-3, abs=1e-5)
+
+
+@pytest.mark.parametrize(("seen_2d", "tried"), [(True, {1.12, 1.24}), (False, {0.94, 1.12, 1.24})])
+def test_the_shoulder_rule_tries_only_longer_legs_and_without_2d_every_ratio(body, seen_2d, tried):
+    trials = ProportionTrials(replace(SHOULDERS, ratios=(0.94, 1.12, 1.24)), body)
+    seen = set()
+    while trials.chosen is None:
+        ratio = trials.next_ratio(seen_2d)
+        seen.add(ratio)
+        trials.record(ratio, 0.02, 0.02, -0.01, 0.0, seen_2d)
+    assert seen == tried and trials.attempts == 3 * len(tried)  # `trials` (3) frames of each, no more
+
+
+def test_without_2d_features_the_residual_rule_decides_instead(body):
+    trials = ProportionTrials(SHOULDERS, body)
+    while trials.chosen is None:  # arms hanging high (the shoulder rule: 1.24), the residual best at 1.0
+        ratio = trials.next_ratio(seen_2d=False)
+        trials.record(ratio, 0.03, 0.02, 0.006, 0.006, seen_2d=False)
+    assert not trials.shoulder_rule and trials.chosen == 1.0 and trials.report()["rule"] == "residual"
+
+
+def test_the_shoulder_rule_counts_no_trial_that_lost_the_person(body):
+    trials = ProportionTrials(SHOULDERS, body)
+    for _ in range(3 * 3 * 3 - 1):  # every trial lost: no gap, no sample; the search gives up in the end
+        assert trials.record(trials.next_ratio(), np.inf, 0.02, float("nan"), 0.001) is None
+    assert trials.record(trials.next_ratio(), np.inf, 0.02, float("nan"), 0.001) == 1.0
+    assert not trials.own_gaps and all(not v for v in trials.gap_changes.values())
+
+
 def test_frames_without_a_residual_give_no_sample_and_the_search_gives_up(body):
     trials = ProportionTrials(replace(SETTINGS, start_frames=0), body)
     for _ in range(3 * 3 * 3 - 1):
@@ -92,8 +174,7 @@ def test_the_tracker_finds_a_long_legged_subjects_legs(tmp_path):
     plain = track_log(log, tmp_path / "plain", TrackOptions(overrides=OFF))
     searched = track_log(log, tmp_path / "searched", TrackOptions())
     thighs = _thigh_lengths(searched.poses_path)
-    # the trials end after 5 + 6 x 4 tracked frames: the legs grew then, and stayed (measured: 1.12 or 1.18
-    # chosen, the mean residual ratio 0.95-0.96 against 1.0 for the body's own)
+    # the trials end after 5 + 5 x 4 tracked frames: the legs grew then, and stayed
     assert thighs[-1] > 1.05 * thighs[0], (thighs[0], thighs[-1])
     assert thighs[-1] == pytest.approx(thighs[-20])
     assert _thigh_lengths(plain.poses_path)[-1] == pytest.approx(_thigh_lengths(plain.poses_path)[0])

@@ -174,6 +174,11 @@ class Proportions:
     ratios: tuple[float, ...] = (0.94, 1.06, 1.12, 1.18, 1.24, 1.3)
     start_frames: int = 5  # tracked frames before the first trial (the track settles after its start)
     tie_rel: float = 0.025  # a ratio further from 1 must fit this much (relative residual) better
+    # how the ratio is chosen: "residual" (the ratio nearest 1 among the best mean residual ratios) or
+    # "shoulders" (the longest legs whose shoulder gap, the frames' own plus the trials' change, stays above
+    # `shoulder_above_m`; `proportions.shoulder_gap_m`)
+    rule: str = "residual"
+    shoulder_above_m: float = -0.003
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "groups", tuple(str(g) for g in self.groups))

@@ -46,7 +46,7 @@ from voodoo_cli.tracking.limb_postures import (
 from voodoo_cli.tracking.limb_search import chains_to_search, surface_distances, unexplained_points
 from voodoo_cli.tracking.loss import LossMonitor, frame_is_bad
 from voodoo_cli.tracking.predict import predict
-from voodoo_cli.tracking.proportions import ProportionTrials
+from voodoo_cli.tracking.proportions import ProportionTrials, shoulder_gap_m
 from voodoo_cli.tracking.settings import TrackerSettings
 from voodoo_cli.tracking.skin_tone import SkinTone
 from voodoo_cli.tracking.types import STAGES, STEP_STAGES, FrameResult, FrameTiming
@@ -174,7 +174,7 @@ class Tracker:
         tracked = init is None and self._poses is not None and not self._lost
         # the legs' proportions are judged on depth points: no trial in a frame without them (2D only)
         has_points = bool(np.asarray(measurements.points_xyz).size)
-        trial = self._proportions.next_ratio() if tracked and has_points else None
+        trial = self._proportions.next_ratio(len(measurements.ray_features) > 0) if tracked and has_points else None
         before = self._snapshot() if trial is not None else None  # the state before the frame, for the trial
         result = self._track(stamp_ns, measurements, init)
         if before is not None and result.status == "tracking":
@@ -197,6 +197,14 @@ class Tracker:
         bookkeeping (and its trial bodies) is shared, not copied: an undone attempt keeps what it measured."""
         return copy.deepcopy(self.__dict__, {id(self._proportions): self._proportions})
 
+    def _shoulder_gap(self, result: FrameResult) -> float:
+        """`proportions.shoulder_gap_m` of the frame's fit, with the joints of the tracker's current body."""
+        names = self.body.limb_names
+        t = self.tables
+        arms = [i for i, n in enumerate(names) if n.endswith("upper_arm") and t.parent[i] >= 0]
+        poses = np.stack([result.limb2fixed[n] for n in names])
+        return shoulder_gap_m(poses, t.joint_in_limb, t.joint_in_parent, t.parent, arms)
+
     def _try_proportions(self, ratio: float, before: dict, stamp_ns: int, measurements: Measurements,
                          result: FrameResult) -> None:  # fmt: skip
         """Track this frame again from where it started (`before`, the tracker's state then) with legs `ratio`
@@ -207,10 +215,12 @@ class Tracker:
         self.__dict__ = before
         self._set_body(trials.variant(self.body, ratio, lambda: with_length_ratio(self.body, limbs, ratio)))
         trial = self._track(stamp_ns, measurements, None)
+        trial_gap = self._shoulder_gap(trial) if trial.status == "tracking" else np.nan  # the trial body's joints
         self.__dict__ = after
         # the ICP's residual (the matched points' weighted RMS distance); the two-sided fit score of the
         # initialisation (`fit_score`, truncated at 10 cm) told no ratio from another (all within 1 %)
-        chosen = trials.record(ratio, trial.residual_m if trial.status == "tracking" else np.inf, result.residual_m)
+        chosen = trials.record(ratio, trial.residual_m if trial.status == "tracking" else np.inf, result.residual_m,
+                               trial_gap, self._shoulder_gap(result), len(measurements.ray_features) > 0)  # fmt: skip
         if chosen is not None and chosen != 1.0:
             self._set_body(trials.variant(self.body, chosen, lambda: with_length_ratio(self.body, limbs, chosen)))
             self._base_body = with_length_ratio(self._base_body, limbs, chosen)
