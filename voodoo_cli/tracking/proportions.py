@@ -54,6 +54,7 @@ class ProportionTrials:
         groups = limb_groups(body)
         self.limbs: tuple[str, ...] = tuple(n for g in settings.groups if g in groups for n in groups[g])
         self.ratios = tuple(r for r in settings.ratios if r != 1.0)
+        self.longer = tuple(sorted(r for r in self.ratios if r > 1.0))  # the shoulder rule's ratios
         self.samples: dict[float, list[float]] = {r: [] for r in self.ratios}
         # the shoulder rule's samples: per ratio the trial's shoulder gap minus the frame's own (m), and the
         # own fits' gaps of every trial frame
@@ -76,14 +77,16 @@ class ProportionTrials:
         has 2D features (with it the shoulder rule may decide: only the ratios above 1 are tried)."""
         if not self.active or self.tracked < self.settings.start_frames:
             return None
-        return min(self._needed(2 * (self.frames_2d + bool(seen_2d)) >= self.attempts + 1),
-                   key=lambda r: len(self.samples[r]))  # fmt: skip
+        shoulders = self._shoulders_decide(self.frames_2d + bool(seen_2d), self.attempts + 1)
+        return min(self._needed(shoulders), key=lambda r: len(self.samples[r]))
 
-    def _needed(self, with_2d: bool) -> tuple[float, ...]:
-        """The ratios the rule in force needs: the shoulder rule (configured, and `with_2d`) those above 1."""
-        if self.settings.rule == "shoulders" and with_2d:
-            return tuple(r for r in self.ratios if r > 1.0) or self.ratios
-        return self.ratios
+    def _shoulders_decide(self, frames_2d: int, attempts: int) -> bool:
+        """The shoulder rule is in force after `attempts` trial frames of which `frames_2d` had 2D features."""
+        return self.settings.rule == "shoulders" and 2 * frames_2d >= attempts
+
+    def _needed(self, shoulders: bool) -> tuple[float, ...]:
+        """The ratios the rule in force tries: the shoulder rule those above 1 (all if there are none)."""
+        return (self.longer or self.ratios) if shoulders else self.ratios
 
     def variant(self, body: BodyModel, ratio: float, build: Callable[[], BodyModel]) -> BodyModel:
         """The trial body of `body` at `ratio`: `build()` the first time, the same body after that."""
@@ -111,14 +114,15 @@ class ProportionTrials:
             if np.isfinite(gap_m) and np.isfinite(own_gap_m):
                 self.gap_changes[ratio].append(gap_m - own_gap_m)
                 self.own_gaps.append(own_gap_m)
-        needed = self._needed(2 * self.frames_2d >= self.attempts)
-        counted = self.gap_changes if self.shoulder_rule else self.samples
+        shoulders = self.shoulder_rule
+        needed = self._needed(shoulders)
+        counted = self.gap_changes if shoulders else self.samples
         if min(len(counted[r]) for r in needed) < self.settings.trials:
             if self.attempts >= 3 * self.settings.trials * len(needed):
                 self.chosen = 1.0
                 return self.chosen
             return None
-        self.chosen = self._by_shoulders() if self.shoulder_rule else self._by_residual()
+        self.chosen = self._by_shoulders() if shoulders else self._by_residual()
         return self.chosen
 
     @property
@@ -128,7 +132,7 @@ class ProportionTrials:
         them: the gap changed half as much with the legs' length (the sample bow, ToF only: -1.4 mm at
         1.06 against -6.2 with the camera), the default subjects took longer legs, and the 18 matrix logs
         tracked with the ToF alone measured 108.9 mm pooled with the shoulder rule, 96.5 with the residual's."""
-        return self.settings.rule == "shoulders" and 2 * self.frames_2d >= self.attempts
+        return self._shoulders_decide(self.frames_2d, self.attempts)
 
     def _by_residual(self) -> float:
         """The ratio nearest 1 whose mean residual ratio is within `tie_rel` of the lowest."""
@@ -143,7 +147,7 @@ class ProportionTrials:
         Ratios below 1 are not chosen: the gap told them apart too poorly (module docstring)."""
         level = float(np.median(self.own_gaps))
         chosen = 1.0
-        for r in sorted(r for r in self.ratios if r > 1.0):
+        for r in self.longer:
             if level + float(np.mean(self.gap_changes[r])) <= self.settings.shoulder_above_m:
                 break
             chosen = r

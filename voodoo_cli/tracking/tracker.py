@@ -83,6 +83,10 @@ _SHOULDER_TOP = 0.25
 _SEARCH_CLUSTER_POINTS = 600  # the person's points a limb search scores with (as many as the initialisation's)
 
 
+def _has_rays(measurements: Measurements) -> bool:
+    """The frame has 2D features (face, hand or skin rays, keypoints): the proportions' shoulder rule needs them."""
+    return len(measurements.ray_features) > 0
+
 
 class Tracker:
     """Tracks one body through a sequence of frames; state: the last poses, the body's current sizes.
@@ -147,6 +151,9 @@ class Tracker:
         self.body = body
         self.tables: BodyTables = body_tables(body, self.settings)
         self._root = body.limb_names.index(body.root)
+        # the upper arms hanging from a parent (the torso): the proportions' shoulder gap
+        self._upper_arms = [i for i, n in enumerate(body.limb_names)
+                            if n.endswith("upper_arm") and self.tables.parent[i] >= 0]  # fmt: skip
         self._mirror = mirror_limbs(body.limb_names)
         self._samples = surface_samples(self.tables.params)
         self._limb_of = body.limb_index()
@@ -174,7 +181,7 @@ class Tracker:
         tracked = init is None and self._poses is not None and not self._lost
         # the legs' proportions are judged on depth points: no trial in a frame without them (2D only)
         has_points = bool(np.asarray(measurements.points_xyz).size)
-        trial = self._proportions.next_ratio(len(measurements.ray_features) > 0) if tracked and has_points else None
+        trial = self._proportions.next_ratio(_has_rays(measurements)) if tracked and has_points else None
         before = self._snapshot() if trial is not None else None  # the state before the frame, for the trial
         result = self._track(stamp_ns, measurements, init)
         if before is not None and result.status == "tracking":
@@ -199,11 +206,9 @@ class Tracker:
 
     def _shoulder_gap(self, result: FrameResult) -> float:
         """`proportions.shoulder_gap_m` of the frame's fit, with the joints of the tracker's current body."""
-        names = self.body.limb_names
         t = self.tables
-        arms = [i for i, n in enumerate(names) if n.endswith("upper_arm") and t.parent[i] >= 0]
-        poses = np.stack([result.limb2fixed[n] for n in names])
-        return shoulder_gap_m(poses, t.joint_in_limb, t.joint_in_parent, t.parent, arms)
+        poses = np.stack([result.limb2fixed[n] for n in self.body.limb_names])
+        return shoulder_gap_m(poses, t.joint_in_limb, t.joint_in_parent, t.parent, self._upper_arms)
 
     def _try_proportions(self, ratio: float, before: dict, stamp_ns: int, measurements: Measurements,
                          result: FrameResult) -> None:  # fmt: skip
@@ -220,7 +225,7 @@ class Tracker:
         # the ICP's residual (the matched points' weighted RMS distance); the two-sided fit score of the
         # initialisation (`fit_score`, truncated at 10 cm) told no ratio from another (all within 1 %)
         chosen = trials.record(ratio, trial.residual_m if trial.status == "tracking" else np.inf, result.residual_m,
-                               trial_gap, self._shoulder_gap(result), len(measurements.ray_features) > 0)  # fmt: skip
+                               trial_gap, self._shoulder_gap(result), _has_rays(measurements))  # fmt: skip
         if chosen is not None and chosen != 1.0:
             self._set_body(trials.variant(self.body, chosen, lambda: with_length_ratio(self.body, limbs, chosen)))
             self._base_body = with_length_ratio(self._base_body, limbs, chosen)
