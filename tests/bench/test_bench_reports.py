@@ -16,9 +16,9 @@ from voodoo_cli.errors import InputError
 
 # Pinned from docs/contracts.md "Timing reports" (not imported: the test checks the contract).
 TIMING_COLUMNS = (
-    "frame,t_ns,status,n_tof,n_laser,n_camera_features,n_after_body_box,n_after_limb_boxes,n_after_downsampling,"
-    "n_correspondences,icp_steps,residual_m,s_measurements,s_body_box,s_limb_boxes,s_downsampling,s_closest_point,"
-    "s_rays,s_joints,s_fit,s_limb_search,s_total"
+    "frame,t_ns,status,n_tof,n_laser,n_camera_features,n_background,n_after_body_box,n_after_limb_boxes,"
+    "n_after_downsampling,n_correspondences,icp_steps,residual_m,s_measurements,s_background,s_body_box,s_limb_boxes,"
+    "s_downsampling,s_closest_point,s_rays,s_joints,s_fit,s_limb_search,s_total"
 ).split(",")
 STEPS_COLUMNS = (
     "frame,step,n_measurements,n_measured_correspondences,n_artificial_correspondences,error_m,s_closest_point,"
@@ -28,8 +28,8 @@ STEPS_COLUMNS = (
 SLOPE_S = 2.5e-6  # seconds per measurement per ICP step
 INTERCEPT_S = 1.5e-3
 SHARES = {"s_closest_point": 0.6, "s_rays": 0.05, "s_joints": 0.15, "s_fit": 0.2}
-FIXED = {"s_measurements": 0.004, "s_body_box": 0.001, "s_limb_boxes": 0.002, "s_downsampling": 0.0005,
-         "s_limb_search": 0.0}
+FIXED = {"s_measurements": 0.004, "s_background": 0.0015, "s_body_box": 0.001, "s_limb_boxes": 0.002,
+         "s_downsampling": 0.0005, "s_limb_search": 0.0}
 
 
 def make_reports(folder: Path, name: str = "wave", frames: int = 120, seed: int = 0, noise_s: float = 0.0,
@@ -52,7 +52,8 @@ def make_reports(folder: Path, name: str = "wave", frames: int = 120, seed: int 
                               "n_artificial_correspondences": 40, "error_m": 0.01, **parts, "s_step": t})
         total = sum(stages.values()) + sum(FIXED.values())
         rows.append({"frame": f, "t_ns": 10**18 + f * 66_666_667, "status": "lost" if f < lost else "tracking",
-                     "n_tof": 5000, "n_laser": 60, "n_camera_features": 3, "n_after_body_box": 3000,
+                     "n_tof": 5000, "n_laser": 60, "n_camera_features": 3, "n_background": 1500,
+                     "n_after_body_box": 3000,
                      "n_after_limb_boxes": 2900, "n_after_downsampling": round(np.mean(counts)) - 3,
                      "n_correspondences": 1400,
                      "icp_steps": k, "residual_m": 0.012, **FIXED, **stages, "s_total": total})
@@ -183,16 +184,32 @@ def test_command_line(tmp_path):
     assert bad.stderr.count("\n") == 1 and "missing.timing.csv" in bad.stderr and "Traceback" not in bad.stderr
 
 
-def test_a_timing_report_from_before_the_limb_search_column_is_read(tmp_path):
-    """voodoo 0.1.0 wrote no s_limb_search: such a file is read, the column 0 (there was no search)."""
+@pytest.mark.parametrize(
+    "dropped",
+    [["s_limb_search", "n_background", "s_background"], ["n_background", "s_background"]],
+    ids=["0.1.0", "before-background"],
+)
+def test_a_timing_report_from_before_the_added_columns_is_read(tmp_path, dropped):
+    """voodoo 0.1.0 wrote no s_limb_search, and later versions no n_background, s_background: such files
+    are read, those columns 0 (there was no search, no static background)."""
     from voodoo_cli.outputs.timing import read_table_records, read_timing_csv
 
     timing, _ = make_reports(tmp_path / "in", frames=5)
-    pd.read_csv(timing).drop(columns=["s_limb_search"]).to_csv(timing, index=False)
+    pd.read_csv(timing).drop(columns=dropped).to_csv(timing, index=False)
     frame = read_timing_csv(timing)
-    assert list(frame.columns) == TIMING_COLUMNS and (frame["s_limb_search"] == 0.0).all()
-    assert [r["s_limb_search"] for r in read_table_records(timing, "timing")] == [0.0] * 5
+    assert list(frame.columns) == TIMING_COLUMNS and all((frame[c] == 0).all() for c in dropped)
+    records = read_table_records(timing, "timing")
+    assert all(r[c] == 0 for r in records for c in dropped)
     assert run_bench([tmp_path / "in"], tmp_path / "out", plots=False).overall.frames == 5
+
+
+def test_a_timing_report_missing_a_column_that_was_always_there_is_refused(tmp_path):
+    from voodoo_cli.outputs.timing import read_timing_csv
+
+    timing, _ = make_reports(tmp_path / "in", frames=5)
+    pd.read_csv(timing).drop(columns=["n_background", "s_rays"]).to_csv(timing, index=False)
+    with pytest.raises(InputError, match="missing"):
+        read_timing_csv(timing)
 
 
 def test_reports_written_by_the_project_writer(tmp_path):

@@ -36,3 +36,17 @@ def test_golden(tmp_path, fmt):
     if UPDATE:
         expected.write_bytes(out.read_bytes())
     assert out.read_text(encoding="utf-8") == expected.read_text(encoding="utf-8")
+
+
+def test_a_half_turn_is_written_with_one_axis_sign():
+    """A half turn about an axis equals one about its opposite; which one scipy returns varied between
+    versions (this golden file's signs flipped on a new machine): the text is canonical."""
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+
+    from voodoo_cli.outputs.hanim import _axis_angle
+
+    axis = np.array([1.0, 0.0, 1.0]) / np.sqrt(2.0)
+    texts = {_axis_angle(Rotation.from_rotvec(sign * np.pi * axis).as_matrix()) for sign in (1.0, -1.0)}
+    assert texts == {"0.707107 0 0.707107 3.141593"}
+    assert _axis_angle(Rotation.from_rotvec([0.0, -0.5, 0.0]).as_matrix()) == "0 -1 0 0.5"

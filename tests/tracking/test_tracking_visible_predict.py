@@ -130,3 +130,29 @@ def test_visible_side_is_on_by_default():
     from voodoo_cli.tracking import load_settings
 
     assert load_settings().closest_point.visible_side is True
+
+
+@pytest.mark.parametrize("rate_hz", [7.5, 15.0, 30.0])
+def test_a_root_that_flipped_is_not_carried_on_and_a_turning_person_is(rate_hz):
+    """`max_turn_rad_s` 8: a torso fit that flipped 180 degrees between two frames (an elliptic cylinder
+    fits both ways) is not extrapolated, else the next frame starts flipped back and the track flips every
+    frame (cmu_hop-B: 49 such frames); a person turning at 3 rad/s (170 deg/s) is predicted as before."""
+    body = load_body_model()
+    idx = body.limb_index()
+    rest = body.rest_limb2body()
+    period_ns = int(1e9 / rate_hz)
+
+    def turned(yaw_rad: float) -> np.ndarray:
+        return np.stack([make_transform(rotation_about([0, 0, 1], yaw_rad), [2.5, 0.0, 0.0]) @ rest[n]
+                         for n in body.limb_names])  # fmt: skip
+
+    root = idx["torso"]
+    flip = [(0, turned(0.2)), (period_ns, turned(0.2 + np.pi - 0.05))]
+    got = predict(flip, 2 * period_ns, "root", 1.0, 3, root, 2.5, None, 8.0)
+    assert np.allclose(got, flip[-1][1], atol=1e-12)
+    unlimited = predict(flip, 2 * period_ns, "root", 1.0, 3, root, 2.5, None, 0.0)
+    assert not np.allclose(unlimited[root, :3, :3], flip[-1][1][root, :3, :3], atol=0.1)
+    step = 3.0 / rate_hz
+    turning = [(0, turned(0.0)), (period_ns, turned(step))]
+    got = predict(turning, 2 * period_ns, "root", 1.0, 3, root, 2.5, None, 8.0)
+    assert np.allclose(got[root, :3, :3], turned(2 * step)[root, :3, :3], atol=1e-9)

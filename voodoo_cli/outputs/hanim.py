@@ -58,7 +58,13 @@ def _axis_angle(R: np.ndarray) -> str:
     angle = float(np.linalg.norm(rv))
     if angle < 5e-7:  # below the file's precision: the identity
         return "0 0 1 0"
-    return f"{_vec(rv / angle)} {_num(angle)}"
+    axis = rv / angle
+    if angle > np.pi - 5e-7:
+        # a half turn about an axis is the same as about its opposite, and which one scipy returns depends on
+        # its version: the first component that is not zero is made positive, so the text is reproducible
+        first = axis[np.flatnonzero(np.abs(axis) > 1e-6)[0]]
+        axis = axis * np.sign(first)
+    return f"{_vec(axis)} {_num(angle)}"
 
 
 def _sub(parent: ET.Element, tag: str, **attrs: str) -> ET.Element:

@@ -40,6 +40,7 @@ TIMING_COLUMNS: tuple[str, ...] = (
     "n_tof",
     "n_laser",
     "n_camera_features",
+    "n_background",
     "n_after_body_box",
     "n_after_limb_boxes",
     "n_after_downsampling",
@@ -63,8 +64,8 @@ STEPS_COLUMNS: tuple[str, ...] = (
 )
 
 # timing.csv columns added after the first release, with the value an older file's rows get (0.1.0 wrote
-# no s_limb_search: there was no limb search)
-_ADDED_COLUMNS: dict[str, Any] = {"s_limb_search": 0.0}
+# no s_limb_search: there was no limb search; no n_background, s_background: there was no static background)
+_ADDED_COLUMNS: dict[str, Any] = {"s_limb_search": 0.0, "n_background": 0, "s_background": 0.0}
 
 # Which schema definition describes which file.
 _KIND_DEF = {"timing": ("timing_row", TIMING_COLUMNS), "steps": ("steps_row", STEPS_COLUMNS)}
@@ -102,6 +103,7 @@ def timing_row(
         "n_tof": int(sum(counts.get(name, 0) for name in _DEPTH_SENSORS)),
         "n_laser": int(sum(counts.get(name, 0) for name in _LASER_SENSORS)),
         "n_camera_features": int(n_camera_features),
+        "n_background": int(timing.n_background),
         "n_after_body_box": int(timing.n_after_body_box),
         "n_after_limb_boxes": int(timing.n_after_limb_boxes),
         "n_after_downsampling": int(timing.n_after_downsampling),
@@ -203,9 +205,10 @@ def _columns_of(kind: str, header: list[str]) -> tuple[tuple[str, ...], dict[str
     """The columns a file with this header must have, and the added columns it may lack with their values:
     a timing.csv written before `_ADDED_COLUMNS` existed is read, those columns filled in."""
     _, columns = _KIND_DEF[kind]
-    older = tuple(c for c in columns if c not in _ADDED_COLUMNS)
-    if kind == "timing" and tuple(header) == older:
-        return older, _ADDED_COLUMNS
+    missing = [c for c in columns if c not in header]
+    older = tuple(c for c in columns if c in header)
+    if kind == "timing" and missing and tuple(header) == older and all(c in _ADDED_COLUMNS for c in missing):
+        return older, {c: _ADDED_COLUMNS[c] for c in missing}
     return columns, {}
 
 

@@ -84,12 +84,16 @@ def predict(
     root: int,
     max_speed_mps: float = 0.0,
     parent: np.ndarray | None = None,
+    max_turn_rad_s: float = 0.0,
 ) -> np.ndarray | None:
     """Predicted (L, 4, 4) poses at `stamp_ns` from the last two (stamp_ns, poses) of `history`.
 
     None without history; the last pose when only one frame is known or the gap is too long. With
     `max_speed_mps` > 0 the root's predicted displacement is capped at that speed (damped: one wrong, fast
-    frame-to-frame motion is not carried on at full speed).
+    frame-to-frame motion is not carried on at full speed). With `max_turn_rad_s` > 0 a root that turned
+    faster than that between the last two frames is not carried on at all (the last pose): that turn was a
+    fit flipping about its symmetric torso (180 degrees in a frame), and extrapolated it would flip back
+    and forth every frame.
     """
     if not history:
         return None
@@ -101,6 +105,11 @@ def predict(
     if period <= 0 or stamp_ns - t_last > max_gap_frames * period:
         return last.copy()
     s = gain * (stamp_ns - t_last) / period
+    if max_turn_rad_s > 0 and period >= 1_000_000:
+        turn = last[root, :3, :3] @ prev[root, :3, :3].T
+        angle = float(np.arccos(np.clip((np.trace(turn) - 1.0) / 2.0, -1.0, 1.0)))
+        if angle > max_turn_rad_s * period * 1e-9:
+            return last.copy()
     if max_speed_mps > 0 and period >= 1_000_000:  # stamps under a millisecond apart are frame numbers
         step_m = float(np.linalg.norm(last[root, :3, 3] - prev[root, :3, 3]))
         cap_m = max_speed_mps * (stamp_ns - t_last) * 1e-9

@@ -102,6 +102,9 @@ class Prediction:
     gain: float
     max_gap_frames: float
     max_speed_mps: float
+    # a root that turned faster than this (rad/s) in the last frame is not carried on (0: no limit, as for a
+    # settings file from before): that was a symmetric fit flipping, and carried on it flips every frame
+    max_turn_rad_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -186,6 +189,14 @@ class Proportions:
 
 
 @dataclass(frozen=True)
+class Background:
+    voxel_m: float = 0.0  # edge of the static-background voxels (0: off, as for a settings file from before)
+    memory_s: float = 2.0  # time constant of a voxel's occupancy (exponential moving average)
+    min_occupancy: float = 0.5  # voxels at least this often occupied are background
+    body_margin_m: float = 0.15  # only points this far outside the tracked body's box teach the map
+
+
+@dataclass(frozen=True)
 class TrackerSettings:
     """All tracker parameters, grouped by loop stage (see the schema's descriptions)."""
 
@@ -202,6 +213,7 @@ class TrackerSettings:
     heading: Heading
     search: Search
     proportions: Proportions = Proportions()
+    background: Background = Background()
 
     def to_json(self) -> dict[str, Any]:
         """The settings file format (as written into every pose-sequence header)."""

@@ -18,6 +18,7 @@ import numpy as np
 from voodoo_cli.model.body import BodyModel
 from voodoo_cli.model.transforms import invert
 from voodoo_cli.sensors.types import Measurements
+from voodoo_cli.tracking.background import StaticBackground
 from voodoo_cli.tracking.boxes import PointGroups, body_box_mask, candidate_pairs, downsample, resolve_overlap
 from voodoo_cli.tracking.calibrate_body import with_length_ratio
 from voodoo_cli.tracking.features import associate_rays, depth_only, sensor_limb_rows, without_rays
@@ -83,6 +84,14 @@ _SHOULDER_TOP = 0.25
 _SEARCH_CLUSTER_POINTS = 600  # the person's points a limb search scores with (as many as the initialisation's)
 
 
+def _without_points(measurements: Measurements, drop: np.ndarray) -> Measurements:
+    """`measurements` without the free points where `drop` (N,) bool is set."""
+    keep = ~drop
+    return replace(measurements, points_xyz=np.asarray(measurements.points_xyz)[keep],
+                   point_weights=np.asarray(measurements.point_weights)[keep],
+                   point_sensor=np.asarray(measurements.point_sensor)[keep])  # fmt: skip
+
+
 def _has_rays(measurements: Measurements) -> bool:
     """The frame has 2D features (face, hand or skin rays, keypoints): the proportions' shoulder rule needs them."""
     return len(measurements.ray_features) > 0
@@ -146,6 +155,9 @@ class Tracker:
         self.searched = 0  # limb chains searched again while tracking (`_search_limbs`), and those replaced
         self.replaced = 0
         self._proportions = ProportionTrials(settings.proportions, body)  # the legs' length (proportions.py)
+        bg = settings.background
+        self._background = StaticBackground(bg.voxel_m, bg.memory_s, bg.min_occupancy, bg.body_margin_m)
+        self.n_background = 0  # the current frame's free points removed as static background
 
     def _set_body(self, body: BodyModel) -> None:
         self.body = body
@@ -271,7 +283,8 @@ class Tracker:
             # without 3D data nothing would correct a wrong prediction: a rays-only frame starts where the last ended
             start = None if rays_only else predict(self._history, stamp_ns, s.prediction.mode, s.prediction.gain,
                                                    s.prediction.max_gap_frames, self._root,
-                                                   s.prediction.max_speed_mps, self.tables.parent)  # fmt: skip
+                                                   s.prediction.max_speed_mps, self.tables.parent,
+                                                   s.prediction.max_turn_rad_s)  # fmt: skip
             if start is None:
                 start = self._poses
             if self._provisional and not rays_only:
@@ -295,7 +308,18 @@ class Tracker:
             self._skin_tone.observe_face(as_seen, self._face_ray(start, as_seen, shaped=False))
             if self._skin_tone.reference is not None:
                 measurements = self._keep_skin_tone(as_seen)
-        frame, counts, seconds = self.prepare_frame(points, weights, measurements, start)
+        # the static background leaves the frame's fit only: the initialisation and the fit scores judge a
+        # model against the whole view (a wall behind a limb where the person is not is evidence)
+        t_background = self.clock()
+        depth_fused = self._background.enabled and bool(np.asarray(measurements.points_xyz).size)
+        scene = self._background.background_mask(int(stamp_ns), points) if depth_fused else None
+        self.n_background = 0 if scene is None else int(scene.sum())
+        fit_points, fit_weights, fit_measurements = points, weights, measurements
+        if self.n_background:
+            fit_measurements = _without_points(measurements, scene)
+            fit_points, fit_weights = np.ascontiguousarray(points[:, ~scene]), weights[~scene]
+        s_background = self.clock() - t_background
+        frame, counts, seconds = self.prepare_frame(fit_points, fit_weights, fit_measurements, start)
 
         step_settings = self._init_settings if initialising else (self._rays_settings if rays_only else s)
         result = run_icp(start, frame, self.tables, step_settings,
@@ -346,11 +370,18 @@ class Tracker:
             poses = self._check_face(poses, measurements)
         if status != "lost":
             self._history = [*self._history[-(_HISTORY - 1) :], (int(stamp_ns), poses)]
+        if status == "tracking" and not bad and depth_fused:
+            # the scene teaches where the person is not (the relabelling above moved no surface)
+            t_learn = self.clock()
+            away = ~body_box_mask(points, poses, self.tables.params, self._background.body_margin_m)
+            self._background.learn(int(stamp_ns), points, away)
+            s_background += self.clock() - t_learn
         if not bad:  # the blob where the fitted face is teaches the person's skin tone (all blobs, as seen)
             self._skin_tone.observe_face(as_seen, self._face_ray(poses, as_seen, shaped=False))
         self._poses = poses
         seconds.update(result.seconds)
         seconds["limb_search"] = s_search
+        seconds["background"] = s_background
         seconds["total"] = self.clock() - t_start
         timing = FrameTiming(
             n_after_body_box=counts[0],
@@ -358,6 +389,7 @@ class Tracker:
             n_after_downsampling=counts[2],
             n_correspondences=result.n_correspondences,
             seconds=seconds,
+            n_background=self.n_background,
         )
         return self._result(stamp_ns, status, result, poses, timing)
 

@@ -20,6 +20,7 @@ __all__ = ["STAGES", "STEP_STAGES", "FrameResult", "FrameTiming", "StepTiming"]
 
 # Per-frame stages, in loop order (paper Fig. 4): seconds of each are reported in timing.csv.
 STAGES = (
+    "background",  # the static background's voxels: removing their points, and learning them (ours)
     "body_box",  # whole-body bounding-box check
     "limb_boxes",  # per-limb bounding boxes, overlap policy
     "downsampling",  # per-limb point-number reduction
@@ -54,6 +55,7 @@ class FrameTiming:
     n_after_downsampling: int
     n_correspondences: int  # measured correspondences in the last step
     seconds: dict[str, float]  # keys: STAGES, plus "total"
+    n_background: int = 0  # free points removed as static background before the body box
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,90 @@
+"""The static background: voxels of the fixed frame that stay occupied while the person is elsewhere.
+
+The paper's body box (5.2, step 1) keeps every point near the model; furniture the person walks past (a
+box beside the legs, a chair) is then as good a match as the legs. A robot watching a person mostly
+stands still, and what stands still is no person. So the tracker learns, from its own fits, where the
+scene is: a voxel (edge `voxel_m`) is *occupied* in a frame when a point of that frame lies in it and
+farther than `body_margin_m` outside the tracked body's box (the person cannot be there), and its
+*occupancy* is that indicator averaged over time with the time constant `memory_s` (an exponential
+moving average, so the figure means the same at 10 Hz and at 30 Hz). Points in voxels whose occupancy is
+at least `min_occupancy` are background and removed before the body box.
+
+Why this cannot eat the person: a voxel learns only from points outside the body's box; while the person
+is tracked their points are inside it. A voxel the person later enters had been free (no points), and the
+occupancy of one that was occupied fades within a few `memory_s` of it becoming free, so a moving scene
+(a robot driving with the fixed frame on its base) is forgotten as it passes. Only frames that fitted
+well teach (a model carried off the person would teach the person's points).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["StaticBackground", "voxel_keys"]
+
+_BIAS = 1 << 20  # voxel indices within +-2^20 (+-63 km at 6 cm) pack into one int64
+_PRUNE = 0.02  # occupancies below this are forgotten (keeps the map to the scene's current surfaces)
+
+
+def voxel_keys(points_fixed: np.ndarray, voxel_m: float) -> np.ndarray:
+    """(N,) int64 voxel keys of the points (3, N) metres; equal keys = same voxel of edge `voxel_m`."""
+    idx = np.floor(points_fixed / voxel_m).astype(np.int64) + _BIAS
+    return (idx[0] << 42) | (idx[1] << 21) | idx[2]
+
+
+class StaticBackground:
+    """The map of static voxels of one track (`tracking.settings.Background`)."""
+
+    def __init__(self, voxel_m: float, memory_s: float, min_occupancy: float, body_margin_m: float) -> None:
+        self.voxel_m = voxel_m
+        self.memory_s = memory_s
+        self.min_occupancy = min_occupancy
+        self.body_margin_m = body_margin_m
+        self._keys = np.empty(0, np.int64)  # sorted voxel keys
+        self._occupancy = np.empty(0)  # (K,) in [0, 1]
+        self._static = np.empty(0, np.int64)  # sorted keys with occupancy >= min_occupancy
+        self._last_ns: int | None = None  # the stamp of the last frame that taught the map
+
+    def reset(self) -> None:
+        """Forget the map (the next frames learn it again)."""
+        self._keys, self._occupancy, self._static = np.empty(0, np.int64), np.empty(0), np.empty(0, np.int64)
+
+    @property
+    def enabled(self) -> bool:
+        return self.voxel_m > 0 and self.memory_s > 0
+
+    @property
+    def n_static(self) -> int:
+        return int(self._static.size)
+
+    def background_mask(self, stamp_ns: int, points_fixed: np.ndarray) -> np.ndarray:
+        """(N,) bool: the points (3, N) that lie in static voxels; none when the map was last taught more than
+        `memory_s` before `stamp_ns` (the scene, or the robot, may have moved since)."""
+        stale = self._last_ns is None or (stamp_ns - self._last_ns) * 1e-9 > self.memory_s
+        if not self.enabled or stale or not self._static.size or not points_fixed.shape[1]:
+            return np.zeros(points_fixed.shape[1], dtype=bool)
+        keys = voxel_keys(points_fixed, self.voxel_m)
+        at = np.minimum(np.searchsorted(self._static, keys), self._static.size - 1)
+        return self._static[at] == keys
+
+    def learn(self, stamp_ns: int, points_fixed: np.ndarray, away: np.ndarray) -> None:
+        """One frame's evidence: `points_fixed` (3, N), `away` (N,) bool the points far from the person."""
+        if not self.enabled:
+            return
+        dt_s = 0.0 if self._last_ns is None else max(0.0, (stamp_ns - self._last_ns) * 1e-9)
+        self._last_ns = stamp_ns
+        if dt_s > self.memory_s:  # taught too long ago: start afresh (a log of frames seconds apart learns nothing)
+            self.reset()
+            dt_s = 0.0
+        # a first frame (dt 0) counts like a frame of a 15 Hz log
+        keep = math.exp(-(dt_s if dt_s > 0 else 1 / 15) / self.memory_s)
+        hits = np.unique(voxel_keys(points_fixed[:, away], self.voxel_m))
+        keys = np.union1d(self._keys, hits)
+        occupancy = np.zeros(keys.size)
+        occupancy[np.searchsorted(keys, self._keys)] = self._occupancy * keep
+        occupancy[np.searchsorted(keys, hits)] += 1.0 - keep
+        alive = occupancy >= _PRUNE
+        self._keys, self._occupancy = keys[alive], occupancy[alive]
+        self._static = self._keys[self._occupancy >= self.min_occupancy]
