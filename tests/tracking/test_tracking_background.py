@@ -28,8 +28,8 @@ def _seconds_to_static(rate_hz: float, memory_s: float = 2.0) -> float:
     point = np.array([[1.03], [-0.51], [0.22]])
     for i in range(int(10 * memory_s * rate_hz)):
         t_ns = int(i * 1e9 / rate_hz)
-        bg.learn(t_ns, point, np.ones(1, bool))
-        if bg.background_mask(t_ns, point).all():
+        bg.learn(t_ns, bg.voxels(point), np.ones(1, bool))
+        if bg.background_mask(t_ns, bg.voxels(point)).all():
             return i / rate_hz
     raise AssertionError("never static")
 
@@ -59,15 +59,15 @@ def test_points_near_the_person_never_teach_and_a_freed_voxel_is_forgotten():
     near = np.array([[2.5], [0.0], [1.0]])
     pts = np.hstack([wall, near])
     for i in range(60):  # 4 s at 15 Hz, the "near" point inside the person's margin throughout
-        bg.learn(int(i * 66.7e6), pts, np.array([True, False]))
-    mask = bg.background_mask(int(59 * 66.7e6), pts)
+        bg.learn(int(i * 66.7e6), bg.voxels(pts), np.array([True, False]))
+    mask = bg.background_mask(int(59 * 66.7e6), bg.voxels(pts))
     assert mask.tolist() == [True, False]
     # the wall's voxel free from then on (nothing there): background for a while, then not
     t = [int((60 + i) * 66.7e6) for i in range(60)]
     flags = []
     for stamp in t:
-        bg.learn(stamp, np.zeros((3, 0)), np.zeros(0, bool))
-        flags.append(bool(bg.background_mask(stamp, wall)[0]))
+        bg.learn(stamp, bg.voxels(np.zeros((3, 0))), np.zeros(0, bool))
+        flags.append(bool(bg.background_mask(stamp, bg.voxels(wall))[0]))
     assert flags[0] and not flags[-1]
     first_free = flags.index(False)
     assert 0.8 <= first_free * 0.0667 <= 2.0  # ln(2 * 0.97...) * 2 s: the occupancy halves in ~1.3 s
@@ -78,20 +78,20 @@ def test_a_map_taught_longer_ago_than_its_memory_removes_nothing_and_starts_afre
     bg = _map()
     wall = np.array([[4.0], [0.3], [1.0]])
     for i in range(40):
-        bg.learn(int(i * 66.7e6), wall, np.ones(1, bool))
+        bg.learn(int(i * 66.7e6), bg.voxels(wall), np.ones(1, bool))
     later = int(39 * 66.7e6 + 5e9)
-    assert bg.background_mask(int(39 * 66.7e6), wall).all()
-    assert not bg.background_mask(later, wall).any()  # stale
-    bg.learn(later, wall, np.ones(1, bool))
-    assert bg.n_static == 0 and not bg.background_mask(later, wall).any()
+    assert bg.background_mask(int(39 * 66.7e6), bg.voxels(wall)).all()
+    assert not bg.background_mask(later, bg.voxels(wall)).any()  # stale
+    bg.learn(later, bg.voxels(wall), np.ones(1, bool))
+    assert bg.n_static == 0 and not bg.background_mask(later, bg.voxels(wall)).any()
 
 
 def test_off_when_the_voxel_is_zero():
     bg = _map(voxel_m=0.0)
     wall = np.array([[4.0], [0.3], [1.0]])
     for i in range(40):
-        bg.learn(int(i * 66.7e6), wall, np.ones(1, bool))
-    assert not bg.enabled and not bg.background_mask(int(39 * 66.7e6), wall).any()
+        bg.learn(int(i * 66.7e6), bg.voxels(wall), np.ones(1, bool))
+    assert not bg.enabled and not bg.background_mask(int(39 * 66.7e6), bg.voxels(wall)).any()
 
 
 def _box(centre, size=0.3, step=0.02) -> np.ndarray:
@@ -135,8 +135,8 @@ def test_the_tracker_removes_the_room_and_a_box_beside_the_person_but_never_the_
     assert removed[-1] > 0.5 * n
     stamp = int(30 * 66.7e6)
     bg = tracker._background
-    assert not bg.background_mask(stamp, person.T).any()
-    assert bg.background_mask(stamp, box.T).mean() > 0.9
+    assert not bg.background_mask(stamp, bg.voxels(person.T)).any()
+    assert bg.background_mask(stamp, bg.voxels(box.T)).mean() > 0.9
     err = max(np.linalg.norm(r.joints_xyz[j] - p) for j, p in human.joints_xyz(truth).items())
     assert err < 0.05, err
 
@@ -148,8 +148,9 @@ def test_a_box_within_the_margin_of_the_person_is_never_background(human):
     tracker, _, _, person, removed, _ = _track_room(human, box)
     stamp = int(30 * 66.7e6)
     assert removed[-1] > 0  # the room is learned
-    assert not tracker._background.background_mask(stamp, box.T).any()
-    assert not tracker._background.background_mask(stamp, person.T).any()
+    bg = tracker._background
+    assert not bg.background_mask(stamp, bg.voxels(box.T)).any()
+    assert not bg.background_mask(stamp, bg.voxels(person.T)).any()
 
 
 def test_settings_files_from_before_have_no_background(human):

@@ -19,10 +19,11 @@ well teach (a model carried off the person would teach the person's points).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["StaticBackground", "voxel_keys"]
+__all__ = ["StaticBackground", "VoxelFrame", "voxel_keys"]
 
 _BIAS = 1 << 20  # voxel indices within +-2^20 (+-63 km at 6 cm) pack into one int64
 _PRUNE = 0.02  # occupancies below this are forgotten (keeps the map to the scene's current surfaces)
@@ -32,6 +33,21 @@ def voxel_keys(points_fixed: np.ndarray, voxel_m: float) -> np.ndarray:
     """(N,) int64 voxel keys of the points (3, N) metres; equal keys = same voxel of edge `voxel_m`."""
     idx = np.floor(points_fixed / voxel_m).astype(np.int64) + _BIAS
     return (idx[0] << 42) | (idx[1] << 21) | idx[2]
+
+
+class VoxelFrame(NamedTuple):
+    """One frame's points as voxels, computed once for the mask and the learning: `sorted_keys` (N,) int64
+    ascending, `order` (N,) the point of each sorted key (sorted lookups are several times faster)."""
+
+    sorted_keys: np.ndarray
+    order: np.ndarray
+
+
+def _distinct(sorted_keys: np.ndarray) -> np.ndarray:
+    """The distinct values of an ascending array (np.unique sorts again, and hashes: 20x slower here)."""
+    if not sorted_keys.size:
+        return sorted_keys
+    return sorted_keys[np.concatenate([[True], sorted_keys[1:] != sorted_keys[:-1]])]
 
 
 class StaticBackground:
@@ -59,18 +75,29 @@ class StaticBackground:
     def n_static(self) -> int:
         return int(self._static.size)
 
-    def background_mask(self, stamp_ns: int, points_fixed: np.ndarray) -> np.ndarray:
-        """(N,) bool: the points (3, N) that lie in static voxels; none when the map was last taught more than
-        `memory_s` before `stamp_ns` (the scene, or the robot, may have moved since)."""
-        stale = self._last_ns is None or (stamp_ns - self._last_ns) * 1e-9 > self.memory_s
-        if not self.enabled or stale or not self._static.size or not points_fixed.shape[1]:
-            return np.zeros(points_fixed.shape[1], dtype=bool)
+    def voxels(self, points_fixed: np.ndarray) -> VoxelFrame:
+        """The points (3, N) as a `VoxelFrame` (all in one voxel when the map is off)."""
+        if not self.enabled:
+            n = points_fixed.shape[1]
+            return VoxelFrame(np.zeros(n, np.int64), np.arange(n))
         keys = voxel_keys(points_fixed, self.voxel_m)
-        at = np.minimum(np.searchsorted(self._static, keys), self._static.size - 1)
-        return self._static[at] == keys
+        order = np.argsort(keys, kind="stable")
+        return VoxelFrame(keys[order], order)
 
-    def learn(self, stamp_ns: int, points_fixed: np.ndarray, away: np.ndarray) -> None:
-        """One frame's evidence: `points_fixed` (3, N), `away` (N,) bool the points far from the person."""
+    def background_mask(self, stamp_ns: int, frame: VoxelFrame) -> np.ndarray:
+        """(N,) bool: the frame's points that lie in static voxels; none when the map was last taught more
+        than `memory_s` before `stamp_ns` (the scene, or the robot, may have moved since)."""
+        n = frame.order.size
+        stale = self._last_ns is None or (stamp_ns - self._last_ns) * 1e-9 > self.memory_s
+        if not self.enabled or stale or not self._static.size or not n:
+            return np.zeros(n, dtype=bool)
+        at = np.minimum(np.searchsorted(self._static, frame.sorted_keys), self._static.size - 1)
+        mask = np.empty(n, dtype=bool)
+        mask[frame.order] = self._static[at] == frame.sorted_keys
+        return mask
+
+    def learn(self, stamp_ns: int, frame: VoxelFrame, away: np.ndarray) -> None:
+        """One frame's evidence: `frame` the points' voxels, `away` (N,) bool the points far from the person."""
         if not self.enabled:
             return
         dt_s = 0.0 if self._last_ns is None else max(0.0, (stamp_ns - self._last_ns) * 1e-9)
@@ -80,11 +107,15 @@ class StaticBackground:
             dt_s = 0.0
         # a first frame (dt 0) counts like a frame of a 15 Hz log
         keep = math.exp(-(dt_s if dt_s > 0 else 1 / 15) / self.memory_s)
-        hits = np.unique(voxel_keys(points_fixed[:, away], self.voxel_m))
-        keys = np.union1d(self._keys, hits)
-        occupancy = np.zeros(keys.size)
-        occupancy[np.searchsorted(keys, self._keys)] = self._occupancy * keep
-        occupancy[np.searchsorted(keys, hits)] += 1.0 - keep
+        hits = _distinct(frame.sorted_keys[away[frame.order]])
+        occupancy = self._occupancy * keep
+        at = np.searchsorted(self._keys, hits)
+        known = at < self._keys.size
+        known[known] = self._keys[at[known]] == hits[known]
+        occupancy[at[known]] += 1.0 - keep
+        # new voxels go in at their sorted places (no sort of the whole map)
+        keys = np.insert(self._keys, at[~known], hits[~known])
+        occupancy = np.insert(occupancy, at[~known], 1.0 - keep)
         alive = occupancy >= _PRUNE
         self._keys, self._occupancy = keys[alive], occupancy[alive]
         self._static = self._keys[self._occupancy >= self.min_occupancy]

@@ -312,7 +312,8 @@ class Tracker:
         # model against the whole view (a wall behind a limb where the person is not is evidence)
         t_background = self.clock()
         depth_fused = self._background.enabled and bool(np.asarray(measurements.points_xyz).size)
-        scene = self._background.background_mask(int(stamp_ns), points) if depth_fused else None
+        voxels = self._background.voxels(points) if depth_fused else None
+        scene = self._background.background_mask(int(stamp_ns), voxels) if depth_fused else None
         self.n_background = 0 if scene is None else int(scene.sum())
         fit_points, fit_weights, fit_measurements = points, weights, measurements
         if self.n_background:
@@ -374,7 +375,7 @@ class Tracker:
             # the scene teaches where the person is not (the relabelling above moved no surface)
             t_learn = self.clock()
             away = ~body_box_mask(points, poses, self.tables.params, self._background.body_margin_m)
-            self._background.learn(int(stamp_ns), points, away)
+            self._background.learn(int(stamp_ns), voxels, away)
             s_background += self.clock() - t_learn
         if not bad:  # the blob where the fitted face is teaches the person's skin tone (all blobs, as seen)
             self._skin_tone.observe_face(as_seen, self._face_ray(poses, as_seen, shaped=False))
