@@ -34,6 +34,7 @@ __all__ = [
     "feature_table",
     "ray_targets",
     "sensor_limb_rows",
+    "without_points",
     "without_rays",
 ]
 
@@ -195,12 +196,17 @@ def depth_only(measurements: Measurements) -> Measurements:
     restricted = [i for i, n in enumerate(measurements.sensor_names) if measurements.sensor_limbs.get(n)]
     if not restricted or not measurements.n_points:
         return measurements
-    keep = ~np.isin(measurements.point_sensor, restricted)
+    return without_points(measurements, np.isin(measurements.point_sensor, restricted))
+
+
+def without_points(measurements: Measurements, drop: np.ndarray) -> Measurements:
+    """`measurements` without the free points where `drop` (N,) bool is set (rays and the rest unchanged)."""
+    keep = ~np.asarray(drop, dtype=bool)
     return replace(
         measurements,
-        points_xyz=measurements.points_xyz[keep],
-        point_weights=measurements.point_weights[keep],
-        point_sensor=measurements.point_sensor[keep],
+        points_xyz=np.asarray(measurements.points_xyz)[keep],
+        point_weights=np.asarray(measurements.point_weights)[keep],
+        point_sensor=np.asarray(measurements.point_sensor)[keep],
     )
 
 

@@ -21,7 +21,7 @@ from voodoo_cli.sensors.types import Measurements
 from voodoo_cli.tracking.background import StaticBackground
 from voodoo_cli.tracking.boxes import PointGroups, body_box_mask, candidate_pairs, downsample, resolve_overlap
 from voodoo_cli.tracking.calibrate_body import with_length_ratio
-from voodoo_cli.tracking.features import associate_rays, depth_only, sensor_limb_rows, without_rays
+from voodoo_cli.tracking.features import associate_rays, depth_only, sensor_limb_rows, without_points, without_rays
 from voodoo_cli.tracking.fit_quality import FieldOfView, ViewGrid, fit_score, surface_samples
 from voodoo_cli.tracking.heading import face_ray, mirror_limbs, turn_around
 from voodoo_cli.tracking.icp import BodyTables, FrameInputs, IcpResult, body_tables, run_icp
@@ -82,14 +82,6 @@ _FACE_CLEAR_M = 0.2  # a free skin blob this near the model's face point is the 
 _BODY_CLEAR_M = 0.065
 _SHOULDER_TOP = 0.25
 _SEARCH_CLUSTER_POINTS = 600  # the person's points a limb search scores with (as many as the initialisation's)
-
-
-def _without_points(measurements: Measurements, drop: np.ndarray) -> Measurements:
-    """`measurements` without the free points where `drop` (N,) bool is set."""
-    keep = ~drop
-    return replace(measurements, points_xyz=np.asarray(measurements.points_xyz)[keep],
-                   point_weights=np.asarray(measurements.point_weights)[keep],
-                   point_sensor=np.asarray(measurements.point_sensor)[keep])  # fmt: skip
 
 
 def _has_rays(measurements: Measurements) -> bool:
@@ -317,7 +309,7 @@ class Tracker:
         self.n_background = 0 if scene is None else int(scene.sum())
         fit_points, fit_weights, fit_measurements = points, weights, measurements
         if self.n_background:
-            fit_measurements = _without_points(measurements, scene)
+            fit_measurements = without_points(measurements, scene)
             fit_points, fit_weights = np.ascontiguousarray(points[:, ~scene]), weights[~scene]
         s_background = self.clock() - t_background
         frame, counts, seconds = self.prepare_frame(fit_points, fit_weights, fit_measurements, start)
