@@ -56,3 +56,27 @@ def test_a_subject_with_the_default_proportions_keeps_them(tmp_path):
     assert legs["ratios"][0] == 1.0 and len(legs["ratios"]) > 4
     assert legs["chosen_ratio"] == 1.0, legs
     assert report["status"] in ("kept_height_scaled", "calibrated")
+
+
+def test_the_calibration_windows_are_tracked_without_the_laser_leg_pull():
+    """The windows that rank the bodies leave the leg sections' pull out (its target depends on each body's
+    shin radius); the settings the log is then tracked with keep it."""
+    from voodoo_cli.model import load_body_model
+    from voodoo_cli.tracking import load_settings
+    from voodoo_cli.tracking.calibrate import CalibrationFrame, _track_window
+
+    seen = []
+
+    class Stub:
+        def __init__(self, settings):
+            seen.append(settings)
+
+        def track(self, stamp_ns, measurements, init=None):
+            return None
+
+    shipped = load_settings()
+    assert shipped.laser_legs.weight > 0
+    frame = CalibrationFrame(index=0, stamp_ns=0, measurements=None)
+    _track_window([frame], load_body_model(), shipped, lambda body, settings, up: Stub(settings))
+    assert seen[0].laser_legs.weight == 0.0
+    assert seen[0].replace({"laser_legs.weight": shipped.laser_legs.weight}) == shipped

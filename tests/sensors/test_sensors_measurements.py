@@ -35,6 +35,10 @@ def test_all_sensors(settings):
     np.testing.assert_array_equal(m.points_xyz[laser], f.lasers[0].points_fixed_xyz)
     assert np.all(m.point_weights[laser] == settings.weights.laser)
     assert np.all(m.point_weights[~laser] == settings.weights.tof)
+    # The scan plane for the tracker's leg sections: the scanner's position and its frame's z axis.
+    laser2fixed = f.lasers[0].sensor2fixed
+    np.testing.assert_array_equal(m.laser_plane_xyz, [laser2fixed[:3, 3], laser2fixed[:3, 2]])
+    assert build_measurements(f, settings, frozenset({"tof"})).laser_plane_xyz is None
     # Every skin candidate is a ray named "skin" with NaN weight and its blob area.
     assert m.ray_features == ("skin",) * 4
     assert np.isnan(m.ray_weights).all()

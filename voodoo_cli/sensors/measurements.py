@@ -152,6 +152,7 @@ def build_measurements(
         add_points(kind, xyz, weights)
         counts["tof"] = int(xyz.shape[0])
 
+    laser_plane = None
     if "laser" in sensors:
         scans = frame.lasers
         if settings.laser_scans == "nearest" and len(scans) > 1:
@@ -162,6 +163,9 @@ def build_measurements(
         xyz = np.concatenate(blocks) if blocks else np.zeros((0, 3))
         add_points("laser", xyz, np.full(xyz.shape[0], w.laser))
         counts["laser"] = int(xyz.shape[0])
+        if scans:
+            laser2fixed = np.asarray(scans[0].sensor2fixed, dtype=np.float64)
+            laser_plane = np.stack([laser2fixed[:3, 3], laser2fixed[:3, 2]])  # a scan sweeps its frame's x-y plane
 
     ray_o: list[np.ndarray] = []
     ray_d: list[np.ndarray] = []
@@ -240,4 +244,5 @@ def build_measurements(
         sensor_limbs={name: settings.sensor_limbs[name] for name in sensor_names if name in settings.sensor_limbs},
         init_points_xyz=init_xyz,
         viewpoint_xyz=np.asarray(frame.depth.sensor2fixed, dtype=float)[:3, 3].copy(),
+        laser_plane_xyz=laser_plane,
     )

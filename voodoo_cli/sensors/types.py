@@ -98,6 +98,9 @@ class Measurements:
     # (3,) where the depth sensor was (its optical centre in the fixed frame), so the tracker can tell
     # which side of a limb a point can have been seen on; None when unknown (e.g. hand-made inputs).
     viewpoint_xyz: np.ndarray | None = None
+    # (2, 3) the laser scanner's position and its scan plane's unit normal (fixed frame) of the first fused
+    # scan, so the tracker can cut the model's shins with that plane (tracking/laser_legs.py); None: no scan.
+    laser_plane_xyz: np.ndarray | None = None
     # The weight a "skin" candidate ray takes once the tracker assigns it to the face or a hand
     # (the sensor settings' face/hand weights; defaults from the shipped settings).
     feature_weights: dict[str, float] = field(

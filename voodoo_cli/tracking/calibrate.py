@@ -29,7 +29,7 @@ The tracker reads no files: the caller (the pipeline) reads the window and passe
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -45,6 +45,7 @@ from voodoo_cli.tracking.calibrate_fit import (
     fit_group,
     silhouette_width_ratio,
 )
+from voodoo_cli.tracking.settings import TrackerSettings
 from voodoo_cli.validation import validate
 
 __all__ = [
@@ -199,6 +200,11 @@ class _Round:
 
 def _track_window(frames: Sequence[CalibrationFrame], body: BodyModel, tracker_settings: Any,
                   make_tracker: Callable[..., Any]) -> _Round:  # fmt: skip
+    if isinstance(tracker_settings, TrackerSettings) and tracker_settings.laser_legs.weight > 0:
+        # the shins' pull onto the laser's leg sections is left out of the windows: its target lies the
+        # body's own shin radius behind the seen arc, so the windows' residuals would rank the bodies by
+        # their shin radius too (the default subject then got legs 0.94 as long); the log is tracked with it
+        tracker_settings = replace(tracker_settings, laser_legs=replace(tracker_settings.laser_legs, weight=0.0))
     tracker = make_tracker(body, tracker_settings, frames[0].up_fixed)
     results, bodies = [], []
     for f in frames:

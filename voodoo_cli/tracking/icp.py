@@ -22,8 +22,9 @@ from voodoo_cli.tracking.boxes import PointGroups, resolve_overlap
 from voodoo_cli.tracking.closest_point import closest_point_on_limbs
 from voodoo_cli.tracking.features import FeatureTable, associate_rays, feature_table, ray_targets
 from voodoo_cli.tracking.joint_limits import HingeLimits, SwingLimits, limit_hinges, limit_swings
-from voodoo_cli.tracking.rigid_fit import fit_rigid, moments, residual_sq
-from voodoo_cli.tracking.settings import TrackerSettings
+from voodoo_cli.tracking.laser_legs import assign_sections, plane_crossings
+from voodoo_cli.tracking.rigid_fit import N_MOMENTS, fit_rigid, moments, residual_sq
+from voodoo_cli.tracking.settings import LaserLegs, TrackerSettings
 from voodoo_cli.tracking.types import STEP_STAGES, StepTiming
 from voodoo_cli.tracking.visible_side import front_side_points
 
@@ -137,6 +138,10 @@ class FrameInputs:
     floor: float | None = None  # floor height along `up` (feet rest on it), None: unknown
     up: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
     viewpoint: np.ndarray | None = None  # (3,) sensor position (fixed frame): match on the limbs' visible side
+    # leg sections of the laser scan (laser_legs.py): (C, 3) centres in the fixed frame, and the scan plane
+    # (2, 3: the scanner's position, the plane's unit normal); None: no scan fused
+    leg_sections: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    laser_plane: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -192,6 +197,32 @@ def _limit_turn(dR: np.ndarray, dt: np.ndarray, m: np.ndarray, limb: int, max_an
     dR[limb] = R
 
 
+def _leg_section_moments(
+    R: np.ndarray, t: np.ndarray, frame: FrameInputs, tables: BodyTables, legs: LaserLegs, L: int
+) -> np.ndarray:
+    """Moments of the rows pulling each lower leg's scan-plane crossing onto its leg section (laser_legs.py).
+
+    `R` (L, 3, 3), `t` (L, 3): the current limb poses; the model point is the crossing on the shin's axis,
+    at its distance from the knee (the limb's origin) along the limb's z axis.
+    """
+    origin, normal = frame.laser_plane
+    feet = tables.feet
+    s = plane_crossings(t[feet], R[feet, :, 2], tables.params[feet, 4], origin, normal)
+    crossing = t[feet] + s[:, None] * R[feet, :, 2]
+    chosen = assign_sections(crossing, frame.leg_sections, legs.max_distance_m, legs.claim_m)
+    pulled = np.flatnonzero(chosen >= 0)
+    if not pulled.size:
+        return np.zeros((L, N_MOMENTS))
+    limb = feet[pulled]
+    x = np.zeros((3, pulled.size))
+    x[2] = s[pulled]
+    target = frame.leg_sections[chosen[pulled]]
+    p = np.einsum("kji,kj->ik", R[limb], target - t[limb])  # (3, P) in each shin's frame
+    # Cauchy: a section far from the shin is more likely clutter (a box beside the foot) than the leg
+    r = np.linalg.norm(target - crossing[pulled], axis=1) / legs.robust_scale_m
+    return moments(x, p, legs.weight / (1.0 + r * r), limb, L)
+
+
 def run_icp(
     limb2fixed: np.ndarray,
     frame: FrameInputs,
@@ -235,6 +266,7 @@ def run_icp(
     joint_parent = tables.joint_in_parent[:, has_parent]
     hinged = tables.joint_in_limb[3, has_parent, None] > 0  # (P, 1)
     min_w = settings.joints.min_limb_weight
+    legs = settings.laser_legs
     seconds = dict.fromkeys(STEP_STAGES, 0.0)
     steps: list[StepTiming] = []
     residual = np.nan
@@ -333,6 +365,8 @@ def run_icp(
             w_floor = settings.joints.floor_weight * max(min_w, measured_per_limb[foot])
             m_posture = m_posture + moments(sole_limb[:, lowest : lowest + 1], p_f[:, None], np.array([w_floor]),
                                             np.array([foot]), L)  # fmt: skip
+        if frame.laser_plane is not None and frame.leg_sections.shape[0] and tables.feet.size and legs.weight > 0:
+            m_posture = m_posture + _leg_section_moments(R, t, frame, tables, legs, L)
         t3 = clock()
 
         m_all = m_meas + m_hold + m_posture + moments(x_b, p_b, w_b, tables.bands.limb, L)

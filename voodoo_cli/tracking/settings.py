@@ -197,6 +197,18 @@ class Background:
 
 
 @dataclass(frozen=True)
+class LaserLegs:
+    weight: float = 0.0  # pull of a shin's scan-plane crossing to its leg section (0: off, as for older files)
+    gap_m: float = 0.08  # neighbouring scan points farther apart start a new section
+    max_width_m: float = 0.22  # wider runs of points are no leg
+    min_points: int = 2
+    max_distance_m: float = 0.35  # a shin takes a section at most this far from its crossing
+    robust_scale_m: float = 0.2  # the pull's weight falls as 1 / (1 + (distance / scale)^2)
+    max_from_root_m: float = 0.5  # sections farther from the torso's origin (in the scan plane) are no leg
+    claim_m: float = 0.12  # a section this near a shin's crossing is that shin's: no other shin takes it
+
+
+@dataclass(frozen=True)
 class TrackerSettings:
     """All tracker parameters, grouped by loop stage (see the schema's descriptions)."""
 
@@ -214,6 +226,7 @@ class TrackerSettings:
     search: Search
     proportions: Proportions = Proportions()
     background: Background = Background()
+    laser_legs: LaserLegs = LaserLegs()
 
     def to_json(self) -> dict[str, Any]:
         """The settings file format (as written into every pose-sequence header)."""

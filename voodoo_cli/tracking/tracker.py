@@ -34,6 +34,7 @@ from voodoo_cli.tracking.init import (
     horizontal_basis,
     place_body,
 )
+from voodoo_cli.tracking.laser_legs import leg_sections
 from voodoo_cli.tracking.limb_postures import (
     ARM_POSTURES,
     CHAIN_POSTURES,
@@ -423,6 +424,9 @@ class Tracker:
         near = dist <= groups.group_min(dist) + s.limb_boxes.candidate_margin_m
         rows = kept_point[pi] & near
         frame = self._frame_inputs(pts[:, pi[rows]], li[rows], w[pi[rows]], pi[rows], measurements)
+        if self.settings.laser_legs.weight > 0 and measurements.laser_plane_xyz is not None:
+            frame = replace(frame, leg_sections=self._leg_sections(pts, measurements, in_body, start),
+                            laser_plane=np.asarray(measurements.laser_plane_xyz, dtype=float))  # fmt: skip
         t3 = self.clock()
         counts = (int(in_body.sum()), n_assigned, int(kept.sum()))
         return frame, counts, {"body_box": t1 - t0, "limb_boxes": t2 - t1, "downsampling": t3 - t2}
@@ -1026,6 +1030,24 @@ class Tracker:
         return float(np.arctan2(self.up_fixed @ np.cross(ref, fwd), ref @ fwd))
 
     # --- helpers --------------------------------------------------------------------------------
+    def _leg_sections(self, pts: np.ndarray, m: Measurements, in_body: np.ndarray, start: np.ndarray) -> np.ndarray:
+        """(C, 3) the leg sections (laser_legs.py) among the laser points of the body box `pts` (3, B), within
+        `laser_legs.max_from_root_m` of the torso's origin at the start poses `start` (L, 4, 4)."""
+        if "laser" not in m.sensor_names:
+            return np.zeros((0, 3))
+        laser = np.asarray(m.point_sensor)[in_body] == m.sensor_names.index("laser")
+        feet = self.tables.feet
+        if not feet.size or not laser.any():
+            return np.zeros((0, 3))
+        radius = float(self.tables.params[feet, :4].mean())  # the shins' mean semi-axis
+        ll = self.settings.laser_legs
+        origin, normal = np.asarray(m.laser_plane_xyz, dtype=float)
+        sections = leg_sections(pts[:, laser], origin, normal, ll.gap_m, ll.max_width_m, ll.min_points,
+                                2.0 * radius / np.pi)  # fmt: skip
+        away = sections - start[self._root, :3, 3]
+        away -= np.outer(away @ normal, normal)  # in the scan plane
+        return sections[np.linalg.norm(away, axis=1) <= ll.max_from_root_m]
+
     def _frame_inputs(
         self, pts: np.ndarray, limb: np.ndarray, w: np.ndarray, pid: np.ndarray, m: Measurements
     ) -> FrameInputs:
