@@ -12,8 +12,8 @@ tracking; here it becomes one correspondence per shin:
   where two neighbours lie more than `gap_m` apart (a range jump: a leg in front of the other, or the wall
   behind); every run no wider than `max_width_m` with at least `min_points` points is a leg section. Its
   centre is the arc's mean pushed `shift_m` away from the scanner: the seen arc of a cylinder of radius r
-  has its mean 2r/pi in front of the axis. (The tracker keeps those within `max_from_root_m` of the
-  torso's origin.)
+  has its mean 2r/pi in front of the axis. Sections farther than `max_from_root_m` from the torso's origin
+  (in the plane) are dropped.
 - `plane_crossings`: where each lower leg's axis, knee to sole, meets the scan plane.
 - `assign_sections`: a section near a crossing is that shin's; the shins without one share out the other
   sections within reach, so two overlapping model legs never swap sections.
@@ -49,10 +49,13 @@ def leg_sections(
     max_width_m: float,
     min_points: int,
     shift_m: float,
+    centre_fixed: np.ndarray | None = None,
+    max_from_centre_m: float = np.inf,
 ) -> np.ndarray:
     """(C, 3) centres of the leg-sized runs of scan points `points_fixed` (3, K) (fixed frame), see the module.
 
     `origin` (3,) the scanner's position, `normal` (3,) the scan plane's unit normal, both in the fixed frame.
+    Sections farther than `max_from_centre_m` from `centre_fixed` (3,) (the torso), in the plane, are dropped.
     """
     if points_fixed.shape[1] < max(min_points, 1):
         return np.zeros((0, 3))
@@ -68,10 +71,17 @@ def leg_sections(
         if b - a < min_points or np.linalg.norm(p[b - 1] - p[a]) > max_width_m:
             continue
         mean = p[a:b].mean(axis=0)
-        away = mean - origin
-        away -= (away @ normal) * normal  # in the plane
+        away = _in_plane(mean - origin, normal)
         centres.append(mean + shift_m * away / max(np.linalg.norm(away), 1e-9))
-    return np.array(centres).reshape(-1, 3)
+    sections = np.array(centres).reshape(-1, 3)
+    if centre_fixed is None:
+        return sections
+    return sections[np.linalg.norm(_in_plane(sections - centre_fixed, normal), axis=-1) <= max_from_centre_m]
+
+
+def _in_plane(v: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """Vectors `v` (..., 3) without their component along the unit `normal` (3,)."""
+    return v - (v @ normal)[..., None] * normal
 
 
 def plane_crossings(

@@ -1042,11 +1042,8 @@ class Tracker:
         radius = float(self.tables.params[feet, :4].mean())  # the shins' mean semi-axis
         ll = self.settings.laser_legs
         origin, normal = np.asarray(m.laser_plane_xyz, dtype=float)
-        sections = leg_sections(pts[:, laser], origin, normal, ll.gap_m, ll.max_width_m, ll.min_points,
-                                2.0 * radius / np.pi)  # fmt: skip
-        away = sections - start[self._root, :3, 3]
-        away -= np.outer(away @ normal, normal)  # in the scan plane
-        return sections[np.linalg.norm(away, axis=1) <= ll.max_from_root_m]
+        return leg_sections(pts[:, laser], origin, normal, ll.gap_m, ll.max_width_m, ll.min_points,
+                            2.0 * radius / np.pi, start[self._root, :3, 3], ll.max_from_root_m)  # fmt: skip
 
     def _frame_inputs(
         self, pts: np.ndarray, limb: np.ndarray, w: np.ndarray, pid: np.ndarray, m: Measurements
