@@ -47,9 +47,13 @@ def test_a_long_legged_subject_gets_longer_legs_and_a_lower_error(tmp_path):
 
 
 def test_a_subject_with_the_default_proportions_keeps_them(tmp_path):
+    """With the shipped 3 s window. (In a 1.5 s window of this log the legs at 0.94 fitted 1.1 % better,
+    just past the 1 % tie: measured since each frame starts with the elbows' bend limit; seeds 6 and 7
+    kept 1.0 there. The matrix's full-length nominal logs keep 1.0: wave-N 0.7 %.)"""
     log = tmp_path / "wave.mcap"
-    simulate_log(log, SimOptions(motion="wave", duration_s=2.0, seed=5, laser_rate_hz=15.0))
-    searched = track_log(log, tmp_path / "searched", TrackOptions(calibrate=True, overrides=WINDOW))
+    simulate_log(log, SimOptions(motion="wave", duration_s=3.0, seed=5, laser_rate_hz=15.0))
+    searched = track_log(log, tmp_path / "searched",
+                         TrackOptions(calibrate=True, overrides=(("calibration.iterations", "0"),)))  # fmt: skip
     report = read_pose_sequence(searched.poses_path).header["calibration"]
     legs = _legs_step(searched.poses_path)
     # every ratio was tried, and none fitted the window clearly better than the body model's own

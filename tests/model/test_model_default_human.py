@@ -117,7 +117,7 @@ def _limb(name, parent, radii, length, limb2body):
     }
 
 
-def _joint(name, parent, child, half_axes, anchor2body, rest, weight=1.0, flexion=None, swing=None):
+def _joint(name, parent, child, half_axes, anchor2body, rest, weight=1.0, flexion=None, swing=None, bend_back=None):
     out = {
         "name": name,
         "parent_limb": parent,
@@ -131,13 +131,19 @@ def _joint(name, parent, child, half_axes, anchor2body, rest, weight=1.0, flexio
         out["flexion_range_rad"] = [float(v) for v in flexion]
     if swing is not None:
         out["swing_range_rad"] = {"forward": [float(v) for v in swing[0]], "outward": [float(v) for v in swing[1]]}
+    if bend_back is not None:
+        out["bend_back_max_rad"] = float(bend_back)
     return out
 
 
 # knee range about the lateral anchor axis, from the straight rest pose: the shank bends backwards (positive),
-# a few degrees of hyperextension allowed. (An elbow range, forearm forwards only, made bowing worse on the
-# simulator's logs: 63 -> 109 mm, so elbows stay free.)
+# a few degrees of hyperextension allowed. (An elbow range about the hinge line made bowing worse on the
+# simulator's logs, 63 -> 109 mm: the upper arm's roll is free, so "forwards" about its hinge line means
+# nothing. The elbows get a bend limit instead, in the torso's forward carried along by the upper arm.)
 KNEE_RANGE = (-0.05, 2.6)
+# elbow: the forearm may lead backwards off the upper arm's axis by at most 0.1 rad (6 degrees; the BVH
+# truth of the matrix never leads backwards at all once bent 20 degrees: 1.1 degrees forwards at least)
+ELBOW_BEND_BACK = 0.1
 # hip swing: the thigh 45 degrees back to 130 forward, 30 degrees across to 60 out (the three BVH files of
 # ../shared/data/bvh reach -37..75 forward and -16..56 out; without a limit a thigh swung out level with
 # the hip onto a box beside a lunging person: CMU 131_01 in place, the matrix's cmu_walk-N 264 -> 206 mm)
@@ -194,6 +200,7 @@ def default_human(s: dict[str, float], forearms_forward: bool = False) -> dict:
                 [0.04, 0],
                 make_transform(ROT_LATERAL, el),
                 rest,
+                bend_back=ELBOW_BEND_BACK,
             ),
             # paper 4.2: the hip is almost free forward/backward, highly restricted sideways: an ellipse
             # long along the lateral (flexion) axis with a small second axis

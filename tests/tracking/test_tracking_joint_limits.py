@@ -1,15 +1,23 @@
-"""Swing limits of the hips (`joint_limits.limit_swings`): seeded property tests on random poses, and a
-tracked lunge whose thigh the data pulls out level with the hip."""
+"""Swing limits of the hips (`joint_limits.limit_swings`) and bend limits of the elbows
+(`joint_limits.limit_bends`): seeded property tests on random poses, the upper arm's roll, and an ICP run
+from a forearm bent backwards."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
-from tracking_synth import facing_camera, pose_body
+from tracking_synth import facing_camera, measurements, pose_body, render
 
 from voodoo_cli.model import load_body_model
-from voodoo_cli.tracking.joint_limits import SwingLimits, limit_swings, swing_angles
+from voodoo_cli.tracking.joint_limits import (
+    BendLimits,
+    SwingLimits,
+    bend_forward,
+    limit_bends,
+    limit_swings,
+    swing_angles,
+)
 
 
 @pytest.fixture(scope="module")
@@ -20,6 +28,18 @@ def human():
 def _angles(T, limits):
     axis = np.einsum("sji,sj->si", T[limits.parent, :3, :3], T[limits.child, :3, 2])
     return swing_angles(axis, limits.side)
+
+
+def _only_the_children_turned_once(T, before, children, limit):
+    """After `limit` (in place on poses) took `before` to `T`: no other limb moved, the children's rotations
+    are rotations, and limiting again changes nothing."""
+    others = np.setdiff1d(np.arange(len(T)), children)
+    np.testing.assert_array_equal(T[others], before[others])
+    again = T.copy()
+    limit(again)
+    np.testing.assert_allclose(again, T, atol=1e-9)
+    for R in T[children, :3, :3]:
+        np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-9)
 
 
 def _pivots(T, limits):
@@ -58,13 +78,7 @@ def test_random_hip_swings_end_inside_the_range_with_the_hip_in_place(human, see
         np.testing.assert_allclose(T[limits.child[inside]], before[limits.child[inside]], atol=1e-12)
         np.testing.assert_allclose(np.linalg.norm(T[limits.child, :3, 3] - _pivots(T, limits), axis=1), reach,
                                    atol=1e-9)  # fmt: skip
-        others = np.setdiff1d(np.arange(len(T)), limits.child)
-        np.testing.assert_array_equal(T[others], before[others])
-        again = T.copy()
-        limit_swings(again, limits)
-        np.testing.assert_allclose(again, T, atol=1e-9)
-        for R in T[limits.child, :3, :3]:
-            np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-9)
+        _only_the_children_turned_once(T, before, limits.child, lambda P: limit_swings(P, limits))
 
 
 def test_a_thigh_swung_out_level_with_the_hip_comes_back_to_sixty_degrees(human):
@@ -84,3 +98,139 @@ def test_a_thigh_swung_out_level_with_the_hip_comes_back_to_sixty_degrees(human)
     f, o = _angles(T, limits)
     assert o[0] == pytest.approx(limits.outward_hi[0], abs=1e-9)
     assert f[0] == pytest.approx(0.0, abs=1e-9)
+
+
+# --- bend limits (the elbows) ---------------------------------------------------------------------------
+def _lead(T, limits):
+    """(B,) sine of how far each child leads forwards off its parent's axis, and (B,) usable."""
+    forward, child, usable = bend_forward(T, limits)
+    return np.einsum("bi,bi->b", forward, child), usable
+
+
+def _arms(human, rotvecs, yaw_rad=0.0):
+    posed = pose_body(human, facing_camera(yaw_rad=yaw_rad), rotvecs)
+    return np.stack([posed[n] for n in human.limb_names])
+
+
+def test_the_default_human_bends_both_elbows_forwards_only(human):
+    """Straight arms lead nowhere; a forearm flexed forwards (a negative turn about the elbow's line, to the
+    body's left) leads by the sine of the flexion and is left alone; flexed as far backwards it is turned
+    back to the limit."""
+    limits = BendLimits.of(human)
+    assert [human.limb_names[i] for i in limits.child] == ["l_lower_arm", "r_lower_arm"]
+    assert [human.limb_names[i] for i in limits.grand] == ["torso", "torso"]
+    lead, usable = _lead(_arms(human, {}), limits)
+    np.testing.assert_allclose(lead, 0.0, atol=1e-9)
+    assert usable.all()
+    for flex, moved in ((-1.0, False), (1.0, True)):
+        T = _arms(human, {"l_elbow": np.array([flex, 0.0, 0.0]), "r_elbow": np.array([flex, 0.0, 0.0])})
+        lead, _ = _lead(T, limits)
+        np.testing.assert_allclose(lead, -np.sin(flex), atol=1e-9)
+        before = T.copy()
+        limit_bends(T, limits)
+        assert (not np.allclose(T, before)) == moved
+        if moved:
+            np.testing.assert_allclose(_lead(T, limits)[0], limits.min_forward, atol=1e-9)
+
+
+def test_the_bend_limit_does_not_depend_on_the_upper_arms_roll(human):
+    """A cylinder looks the same turned about its axis, so the ICP may roll the upper arm anyhow: with the
+    upper arm rolled half a turn, the same forward bend in the room (now a positive turn about the
+    elbow's line) is still allowed, and the backward one is still not."""
+    limits = BendLimits.of(human)
+    roll = np.array([0.0, 0.0, np.pi])  # the shoulder anchor's z is up, the hanging upper arm's axis
+    forward = _arms(human, {"l_shoulder": roll, "l_elbow": np.array([1.0, 0.0, 0.0])})
+    backward = _arms(human, {"l_shoulder": roll, "l_elbow": np.array([-1.0, 0.0, 0.0])})
+    assert _lead(forward, limits)[0][0] == pytest.approx(np.sin(1.0), abs=1e-9)
+    assert _lead(backward, limits)[0][0] == pytest.approx(-np.sin(1.0), abs=1e-9)
+    before = forward.copy()
+    limit_bends(forward, limits)
+    np.testing.assert_array_equal(forward, before)
+    limit_bends(backward, limits)
+    assert _lead(backward, limits)[0][0] == pytest.approx(limits.min_forward[0], abs=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_random_arm_poses_end_inside_the_bend_limit_with_the_elbow_in_place(human, seed):
+    """Any shoulder and elbow rotation, any heading: afterwards no usable forearm leads backwards past the
+    limit, a forearm inside it (or with its upper arm raised past 135 degrees) is untouched, the forearm's
+    origin keeps its distance to the elbow point, nothing else moves, and limiting again changes nothing."""
+    rng = np.random.default_rng(seed)
+    limits = BendLimits.of(human)
+    for _ in range(20):
+        rotvecs = {name: rng.normal(0.0, 1.0, 3) for name in ("l_shoulder", "r_shoulder")}
+        rotvecs.update({name: np.array([rng.uniform(-2.2, 1.5), rng.normal(0, 0.1), rng.normal(0, 0.1)])
+                        for name in ("l_elbow", "r_elbow")})  # fmt: skip
+        T = _arms(human, rotvecs, yaw_rad=rng.uniform(-np.pi, np.pi))
+        lead0, usable = _lead(T, limits)
+        inside = (lead0 >= limits.min_forward) | ~usable
+        before = T.copy()
+        pivot = np.einsum("bij,bj->bi", T[limits.parent, :3, :3], limits.pivot_parent) + T[limits.parent, :3, 3]
+        reach = np.linalg.norm(T[limits.child, :3, 3] - pivot, axis=1)
+        limit_bends(T, limits)
+        lead, _ = _lead(T, limits)
+        assert np.all(lead[usable] >= limits.min_forward[usable] - 1e-9)
+        np.testing.assert_allclose(T[limits.child[inside]], before[limits.child[inside]], atol=1e-12)
+        np.testing.assert_allclose(np.linalg.norm(T[limits.child, :3, 3] - pivot, axis=1), reach, atol=1e-9)
+        _only_the_children_turned_once(T, before, limits.child, lambda P: limit_bends(P, limits))
+
+
+def _frame_start_leads(human, monkeypatch, bend_back_max_rad: float | None) -> list[float]:
+    """The left forearm's lead (`bend_forward`) in the start pose of each frame's ICP, for a tracker started
+    (frame 0, `init`) from a left forearm bent 34 degrees backwards and seeing one bent 34 degrees forwards
+    (the rest of the body in place), 3 frames. `bend_back_max_rad` None: the elbows without the limit."""
+    from dataclasses import replace
+
+    import voodoo_cli.tracking.tracker as tracker_module
+    from voodoo_cli.tracking.settings import load_settings
+
+    limits = BendLimits.of(human)
+    body = replace(human, joints=[replace(j, bend_back_max_rad=bend_back_max_rad) if j.name.endswith("elbow")
+                                  else j for j in human.joints])  # fmt: skip
+    truth = pose_body(body, facing_camera(2.5), {"l_elbow": np.array([-0.6, 0.0, 0.0])})
+    start = pose_body(body, facing_camera(2.5), {"l_elbow": np.array([0.6, 0.0, 0.0])})
+    seen = measurements(render(body, truth))
+    from voodoo_cli.tracking.icp import run_icp as real_icp
+
+    leads = []
+
+    def spy(limb2fixed, *args):
+        leads.append(float(_lead(limb2fixed, limits)[0][0]))
+        return real_icp(limb2fixed, *args)
+
+    monkeypatch.setattr(tracker_module, "run_icp", spy)
+    # no limb search (its trial fits would be recorded too)
+    tracker = tracker_module.Tracker(body, load_settings(overrides={"search.min_unexplained": 10**9}))
+    assert tracker.track(0, seen, init=start).status == "tracking"
+    for i in range(1, 4):
+        assert tracker.track(int(i * 66.7e6), seen).status == "tracking"
+    return leads
+
+
+def test_a_frame_starts_with_the_elbow_bent_no_further_back_than_the_limit(human, monkeypatch):
+    """The given start (frame 0) is left as it is, and its fit keeps the forearm behind (the seen one is
+    beyond its closest-point reach). The next frame's start, the prediction, carries that backward forearm
+    on without the limit; with it the frame starts at the limit, and the seen forearm pulls it round from
+    there. (Limited in every ICP step instead, a forearm fights wrongly assigned points: docs/tracker.md.)"""
+    limit = human.joints[[j.name for j in human.joints].index("l_elbow")].bend_back_max_rad
+    off = _frame_start_leads(human, monkeypatch, None)
+    on = _frame_start_leads(human, monkeypatch, limit)
+    assert len(off) == len(on) == 4
+    assert off[0] == on[0] == pytest.approx(-np.sin(0.6), abs=1e-6)  # the given start
+    assert off[1] < -0.25, off  # the prediction of the backward fit
+    assert on[1] == pytest.approx(-np.sin(limit), abs=1e-6), on
+    assert all(lead > -np.sin(limit) - 1e-6 for lead in on[1:]), on
+
+
+def test_a_bend_limit_on_a_joint_of_the_root_limb_is_refused(human, tmp_path):
+    import json
+
+    from voodoo_cli.errors import ConfigError
+    from voodoo_cli.model.io import shipped_body_path
+
+    doc = json.loads(shipped_body_path().read_text())
+    next(j for j in doc["joints"] if j["name"] == "l_shoulder")["bend_back_max_rad"] = 0.1
+    path = tmp_path / "body.json"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ConfigError, match=r"l_shoulder.*bend_back_max_rad.*root"):
+        load_body_model(path)

@@ -176,6 +176,8 @@ class BodyModel:
                     **({} if j.flexion_range_rad is None else {"flexion_range_rad": _r(j.flexion_range_rad)}),
                     **({} if j.swing_range_rad is None else {"swing_range_rad": {
                         "forward": _r(j.swing_range_rad[0]), "outward": _r(j.swing_range_rad[1])}}),
+                    **({} if j.bend_back_max_rad is None else {
+                        "bend_back_max_rad": round(float(j.bend_back_max_rad), 6)}),
                 }
                 for j in self.joints
             ],

@@ -84,6 +84,10 @@ def body_from_json(doc: dict[str, Any], where: str = "<body model>") -> BodyMode
         child = need_limb(d["child_limb"], f"joint {d['name']!r}")
         if parent == child:
             raise ConfigError(f"joint {d['name']!r} connects limb {parent!r} to itself", path=where)
+        if d.get("bend_back_max_rad") is not None and next(b.parent for b in limbs if b.name == parent) is None:
+            # backwards is the grandparent's: a joint on the root limb has none
+            raise ConfigError(f"joint {d['name']!r} has bend_back_max_rad, but its parent limb {parent!r} is the "
+                              "root (the bend is measured in the grandparent's forward)", path=where)  # fmt: skip
         joints.append(
             Joint(
                 name=d["name"],
@@ -98,6 +102,7 @@ def body_from_json(doc: dict[str, Any], where: str = "<body model>") -> BodyMode
                 swing_range_rad=None if d.get("swing_range_rad") is None else
                 tuple((float(d["swing_range_rad"][k][0]), float(d["swing_range_rad"][k][1]))
                       for k in ("forward", "outward")),
+                bend_back_max_rad=None if d.get("bend_back_max_rad") is None else float(d["bend_back_max_rad"]),
             )
         )
 

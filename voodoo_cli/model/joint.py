@@ -50,6 +50,10 @@ class Joint:
     limb frame (x forward, y left, z up), as the angle forward of straight down in the parent's
     sagittal plane and the angle out of that plane away from the body's middle (the side of the parent
     anchor); the tracker keeps both in range (no leg swings out level with the hip). None: free.
+    `bend_back_max_rad`, for a parent that has a parent itself (an elbow: upper arm from the torso): the
+    most the child's axis may lead backwards off the parent's, where backwards is the grandparent's
+    forward (its frame's x) reversed, carried along by the parent's swing from its rest direction; each
+    tracked frame starts within it. None: free.
     """
 
     name: str
@@ -61,6 +65,7 @@ class Joint:
     anchor2child: np.ndarray
     flexion_range_rad: tuple[float, float] | None = None  # hinge: allowed turn about the anchor's x (the line)
     swing_range_rad: tuple[tuple[float, float], tuple[float, float]] | None = None  # (forward, outward) (lo, hi)
+    bend_back_max_rad: float | None = None  # the child leads backwards off the parent's axis by at most this
 
     @property
     def kind(self) -> str:

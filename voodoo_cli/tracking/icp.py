@@ -21,7 +21,7 @@ from voodoo_cli.tracking.bands import BandTable, band_rows, band_table
 from voodoo_cli.tracking.boxes import PointGroups, resolve_overlap
 from voodoo_cli.tracking.closest_point import closest_point_on_limbs
 from voodoo_cli.tracking.features import FeatureTable, associate_rays, feature_table, ray_targets
-from voodoo_cli.tracking.joint_limits import HingeLimits, SwingLimits, limit_hinges, limit_swings
+from voodoo_cli.tracking.joint_limits import BendLimits, HingeLimits, SwingLimits, limit_hinges, limit_swings
 from voodoo_cli.tracking.laser_legs import assign_sections, plane_crossings
 from voodoo_cli.tracking.rigid_fit import N_MOMENTS, fit_rigid, moments, residual_sq
 from voodoo_cli.tracking.settings import LaserLegs, TrackerSettings
@@ -54,6 +54,7 @@ class BodyTables:
     feet: np.ndarray = field(default_factory=lambda: np.zeros(0, np.intp))  # lower legs: their far end is a sole
     hinge_limits: HingeLimits | None = None  # hinges with a flexion range
     swing_limits: SwingLimits | None = None  # joints with a swing range (the hips)
+    bend_limits: BendLimits | None = None  # joints that bend forwards only (the elbows; at a frame's start)
 
     @property
     def n_limbs(self) -> int:
@@ -88,6 +89,7 @@ def body_tables(body: BodyModel, settings: TrackerSettings) -> BodyTables:
         feet=np.array([i for i, n in enumerate(body.limb_names) if n.endswith("lower_leg")], dtype=np.intp),
         hinge_limits=HingeLimits.of(body),
         swing_limits=SwingLimits.of(body),
+        bend_limits=BendLimits.of(body),
         joint_in_limb=joint_in_limb,
         joint_in_parent=joint_in_parent,
         rest_in_parent=rest_in_parent,

@@ -1,14 +1,23 @@
-"""Anatomical limits of the joints, applied after every ICP step (DESIGN.md 8; docs/tracker.md "hinge
-and swing limits").
+"""Anatomical limits of the joints (DESIGN.md 8; docs/tracker.md, the loop's hinge, swing and bend limits,
+and "Elbows bent backwards"): the hinge and swing limits after every ICP step, the bend limits on each
+tracked frame's start pose.
 
 The elastic bands keep the limbs together but say nothing about how far a joint may turn: the data alone
-bent knees forwards and swung a thigh out level with the hip onto a box beside the person. Two kinds:
+bent knees forwards, swung a thigh out level with the hip onto a box beside the person, and carried
+forearms bent backwards on from frame to frame. Three kinds:
 
 - hinge limits (`flexion_range_rad` of a hinge): the child's turn about the hinge line, relative to the
   rest pose, is clipped; a knee bends backwards only.
 - swing limits (`swing_range_rad`): the direction of a hanging child's axis in its parent's limb frame,
   as an angle forward of straight down and an angle outward (away from the body's middle), is clipped;
   a thigh neither swings out past 60 degrees nor across the other leg past 30.
+- bend limits (`bend_back_max_rad`): a child may not bend backwards off its parent's axis by more than
+  this; "backwards" is the grandparent's forward direction carried along by the parent's swing from its
+  rest direction. An elbow bends forwards, or sideways with the upper arm turned in or out, but never
+  back; the parent's own roll cannot say which way is forward, since a cylinder looks the same turned
+  about its axis, so the upper arm's swing from the torso says it. Applied where a tracked frame starts
+  (the prediction), not in the ICP steps: limited in every step, a forearm fought the points wrongly
+  assigned to it, and the fight turned the upper arm and the torso (the matrix 53.0 -> 66.6 mm).
 
 A limb past a limit is turned back onto it about the parent's anchor point (the joint). Only that limb
 moves: its children follow through their bands in the next steps, as they follow any other change.
@@ -23,7 +32,7 @@ from scipy.spatial.transform import Rotation
 
 from voodoo_cli.model.body import BodyModel
 
-__all__ = ["HingeLimits", "SwingLimits", "limit_hinges", "limit_swings"]
+__all__ = ["BendLimits", "HingeLimits", "SwingLimits", "bend_forward", "limit_bends", "limit_hinges", "limit_swings"]
 
 
 @dataclass(frozen=True)
@@ -136,13 +145,99 @@ def limit_swings(T: np.ndarray, limits: SwingLimits | None) -> None:
         return
     f, o = f[out], o[out]
     allowed = np.column_stack([np.cos(o) * np.sin(f), limits.side[out] * np.sin(o), -np.cos(o) * np.cos(f)])
-    # the smallest rotation from the axis to the allowed direction, in the parent frame, then in the fixed one
-    turn = np.cross(axis[out], allowed)
-    angle = np.arctan2(np.linalg.norm(turn, axis=1), np.einsum("si,si->s", axis[out], allowed))
+    _turn_onto(T, limits.child[out], limits.parent[out], limits.pivot_parent[out], Rp[out], axis[out], allowed)
+
+
+def _turn_onto(T: np.ndarray, child: np.ndarray, parent: np.ndarray, pivot_parent: np.ndarray, R_ref: np.ndarray,
+               axis: np.ndarray, allowed: np.ndarray) -> None:
+    """Turn limbs `child` (K,) of poses T (L, 4, 4), in place, by the smallest rotation taking their unit
+    `axis` (K, 3) onto `allowed` (K, 3), both in reference frames with rotations `R_ref` (K, 3, 3), about
+    their joint points (`pivot_parent` (K, 3) in the frames of limbs `parent` (K,))."""
+    turn = np.cross(axis, allowed)
+    angle = np.arctan2(np.linalg.norm(turn, axis=1), np.einsum("ki,ki->k", axis, allowed))
     unit = turn / np.maximum(np.linalg.norm(turn, axis=1, keepdims=True), 1e-12)
-    R_parent = Rotation.from_rotvec(unit * angle[:, None]).as_matrix()
-    R_fixed = Rp[out] @ R_parent @ np.swapaxes(Rp[out], 1, 2)
-    pivot = np.einsum("sij,sj->si", Rp[out], limits.pivot_parent[out]) + T[limits.parent[out], :3, 3]
-    child = limits.child[out]
+    R_fixed = R_ref @ Rotation.from_rotvec(unit * angle[:, None]).as_matrix() @ np.swapaxes(R_ref, 1, 2)
+    pivot = np.einsum("kij,kj->ki", T[parent, :3, :3], pivot_parent) + T[parent, :3, 3]
     T[child, :3, :3] = R_fixed @ T[child, :3, :3]
-    T[child, :3, 3] = np.einsum("sij,sj->si", R_fixed, T[child, :3, 3] - pivot) + pivot
+    T[child, :3, 3] = np.einsum("kij,kj->ki", R_fixed, T[child, :3, 3] - pivot) + pivot
+
+
+# Past this swing of the parent from its rest direction (135 degrees: an upper arm raised above the
+# shoulder) the carried-along forward direction turns fast with small changes of the swing and means
+# little; the bend is left free there.
+_BEND_MAX_SWING_COS = -0.7
+
+
+@dataclass(frozen=True)
+class BendLimits:
+    """Joints with a bend limit: grandparent, parent, child (B,) limb indices; the parent's rest axis and
+    the forward direction across it (B, 3), both unit, in the grandparent's frame; the joint point in the
+    parent's frame (B, 3); the limit as a sine (B,): the child's axis may lead backwards by at most it."""
+
+    grand: np.ndarray
+    parent: np.ndarray
+    child: np.ndarray
+    rest_axis: np.ndarray
+    rest_forward: np.ndarray
+    pivot_parent: np.ndarray
+    min_forward: np.ndarray
+
+    @staticmethod
+    def of(body: BodyModel) -> BendLimits | None:
+        idx = body.limb_index()
+        parent_of = {b.name: b.parent for b in body.limbs}
+        js = [j for j in body.joints if j.bend_back_max_rad is not None and parent_of[j.parent_limb] is not None]
+        if not js:
+            return None
+        rest = body.rest_limb2body()
+        grand = [parent_of[j.parent_limb] for j in js]
+        axis = np.stack([rest[g][:3, :3].T @ rest[j.parent_limb][:3, 2] for g, j in zip(grand, js)])
+        forward = np.array([1.0, 0.0, 0.0]) - axis[:, :1] * axis  # the grandparent's x across the rest axis
+        forward /= np.maximum(np.linalg.norm(forward, axis=1, keepdims=True), 1e-12)
+        return BendLimits(
+            grand=np.array([idx[g] for g in grand], dtype=np.intp),
+            parent=np.array([idx[j.parent_limb] for j in js], dtype=np.intp),
+            child=np.array([idx[j.child_limb] for j in js], dtype=np.intp),
+            rest_axis=axis,
+            rest_forward=forward,
+            pivot_parent=np.stack([j.anchor2parent[:3, 3] for j in js]),
+            min_forward=-np.sin(np.array([j.bend_back_max_rad for j in js])),
+        )
+
+
+def bend_forward(T: np.ndarray, limits: BendLimits) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(forward (B, 3), child axis (B, 3), usable (B,) bool), both unit vectors in the grandparent's frame,
+    for poses T (L, 4, 4): the rest forward direction turned by the parent's swing (the smallest rotation
+    from its rest axis to its axis now), and the child's axis; usable is False where the swing is too
+    large for the forward direction to mean anything."""
+    Rg = T[limits.grand, :3, :3]
+    axis = np.einsum("bji,bj->bi", Rg, T[limits.parent, :3, 2])  # the parent's z in the grandparent's frame
+    child = np.einsum("bji,bj->bi", Rg, T[limits.child, :3, 2])
+    u, w = limits.rest_axis, limits.rest_forward
+    c = np.cross(u, axis)
+    cos = np.einsum("bi,bi->b", u, axis)
+    usable = cos > _BEND_MAX_SWING_COS
+    # Rodrigues for the rotation taking u onto axis: R w = w + c x w + c x (c x w) / (1 + cos)
+    cw = np.cross(c, w)
+    forward = w + cw + np.cross(c, cw) / np.maximum(1.0 + cos, 1e-6)[:, None]
+    forward /= np.maximum(np.linalg.norm(forward, axis=1, keepdims=True), 1e-12)
+    return forward, child, usable
+
+
+def limit_bends(T: np.ndarray, limits: BendLimits | None) -> None:
+    """Keep every bend-limited child from bending backwards past its limit (in place on poses T (L, 4, 4)):
+    a child leading backwards too far turns, by the smallest rotation about its joint point, onto the
+    limit (its sideways and along-axis parts kept in proportion)."""
+    if limits is None:
+        return
+    forward, child, usable = bend_forward(T, limits)
+    lead = np.einsum("bi,bi->b", forward, child)
+    out = np.flatnonzero(usable & (lead < limits.min_forward))
+    if out.size == 0:
+        return
+    m = limits.min_forward[out]
+    rest = child[out] - lead[out, None] * forward[out]  # the child's axis without its backward part
+    rest /= np.maximum(np.linalg.norm(rest, axis=1, keepdims=True), 1e-12)
+    allowed = m[:, None] * forward[out] + np.sqrt(1.0 - m * m)[:, None] * rest
+    _turn_onto(T, limits.child[out], limits.parent[out], limits.pivot_parent[out], T[limits.grand[out], :3, :3],
+               child[out], allowed)  # fmt: skip

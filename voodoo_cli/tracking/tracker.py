@@ -34,6 +34,7 @@ from voodoo_cli.tracking.init import (
     horizontal_basis,
     place_body,
 )
+from voodoo_cli.tracking.joint_limits import limit_bends
 from voodoo_cli.tracking.laser_legs import leg_sections
 from voodoo_cli.tracking.limb_postures import (
     ARM_POSTURES,
@@ -313,6 +314,13 @@ class Tracker:
             fit_measurements = without_points(measurements, scene)
             fit_points, fit_weights = np.ascontiguousarray(points[:, ~scene]), weights[~scene]
         s_background = self.clock() - t_background
+        if not initialising:
+            # an elbow bent backwards is carried on by the prediction frame after frame, with the data
+            # holding it there (the seen forearm is beyond its closest-point reach); the frame starts
+            # with it bent no further back than the limit. Only the start: limited in every ICP step the
+            # forearm fights wrongly assigned points, and the fight turns the upper arm and the torso.
+            start = start.copy()
+            limit_bends(start, self.tables.bend_limits)
         frame, counts, seconds = self.prepare_frame(fit_points, fit_weights, fit_measurements, start)
 
         step_settings = self._init_settings if initialising else (self._rays_settings if rays_only else s)
