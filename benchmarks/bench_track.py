@@ -3,12 +3,13 @@
     python benchmarks/bench_track.py                      # sample_logs/*.mcap
     python benchmarks/bench_track.py my.mcap --repeat 3   # other logs; best of 3 runs
 
-Every log is tracked seven times in the same process: the baseline (ToF only, `--sensors tof`), all
+Every log is tracked eight times in the same process: the baseline (ToF only, `--sensors tof`), all
 sensors at the paper's at most 6 ICP steps a frame (`--set tracker.icp.max_steps=6`; the default is 20),
 all sensors without the limb search (`--set tracker.search.min_unexplained=0`), all sensors without the
 proportion trials of the first seconds (`--set tracker.proportions.trials=0`; 20 frames fitted twice with
 the camera, 24 without), all sensors without the static background (`--set tracker.background.voxel_m=0`),
-all sensors without the laser's leg sections (`--set tracker.laser_legs.weight=0`) and all sensors (the
+all sensors without the laser's leg sections (`--set tracker.laser_legs.weight=0`), all sensors with the
+elbows free (`--body` the shipped human without its elbows' `bend_back_max_rad`) and all sensors (the
 default). The figures are ratios against the baseline of the same run, so they compare across
 machines; absolute frames per second are printed too. Per-stage figures are medians over the frames of
 the timing CSV the run wrote (milliseconds per frame), and per ICP step from the steps CSV. The limb
@@ -33,6 +34,7 @@ VARIANTS = {
     "all, no proportion trials": {"overrides": (("tracker.proportions.trials", "0"),)},
     "all, no static background": {"overrides": (("tracker.background.voxel_m", "0"),)},
     "all, no laser legs": {"overrides": (("tracker.laser_legs.weight", "0"),)},
+    "all, elbows free": {"body": "elbows free"},  # written into the run's temporary folder (`_free_elbows`)
     "all sensors": {},
 }
 _SEARCHED_S = 0.005  # a frame whose limb search took longer fitted postures (the check alone: under 1 ms)
@@ -41,6 +43,20 @@ _SEARCHED_S = 0.005  # a frame whose limb search took longer fitted postures (th
 def _median(values) -> float:
     values = [v for v in values if v is not None]
     return statistics.median(values) if values else float("nan")
+
+
+def _free_elbows(folder: Path) -> Path:
+    """The shipped body model without the elbows' bend limit, written to `folder`; its path."""
+    import json
+
+    from voodoo_cli.model.io import shipped_body_path
+
+    doc = json.loads(shipped_body_path().read_text(encoding="utf-8"))
+    for joint in doc["joints"]:
+        joint.pop("bend_back_max_rad", None)
+    path = folder / "elbows-free.json"
+    path.write_text(json.dumps(doc), encoding="utf-8")
+    return path
 
 
 def _run(log: Path, out: Path, options) -> tuple[object, list[dict], list[dict]]:
@@ -72,9 +88,12 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'log':<16} {'variant':<20} {'frames':>6} {'fps':>7} {'ratio':>6} {'steps':>5} "
           + " ".join(f"{c[2:]:>9}" for c in stage_cols) + "   (median ms per frame)")
     with tempfile.TemporaryDirectory(prefix="bench_track_") as tmp:
+        free_elbows = _free_elbows(Path(tmp))
         for log in logs:
             baseline_fps = None
             for name, changes in VARIANTS.items():
+                if changes.get("body") == "elbows free":
+                    changes = {**changes, "body": free_elbows}
                 options = TrackOptions(force=True, end_s=args.end, **changes)
                 best = None
                 for _ in range(max(1, args.repeat)):
