@@ -1,6 +1,6 @@
 """Swing limits of the hips (`joint_limits.limit_swings`) and bend limits of the elbows
-(`joint_limits.limit_bends`): seeded property tests on random poses, the upper arm's roll, and an ICP run
-from a forearm bent backwards."""
+(`joint_limits.limit_bends`): seeded property tests on random poses, the upper arm's roll, and the
+tracker's frame start after a forearm bent backwards."""
 
 from __future__ import annotations
 

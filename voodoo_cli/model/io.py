@@ -72,6 +72,7 @@ def body_from_json(doc: dict[str, Any], where: str = "<body model>") -> BodyMode
     ]
     ordered = _ordered_limbs(limbs, where)
     known = set(names)
+    parent_of = {limb.name: limb.parent for limb in limbs}
 
     def need_limb(name: str, what: str) -> str:
         if name not in known:
@@ -84,7 +85,7 @@ def body_from_json(doc: dict[str, Any], where: str = "<body model>") -> BodyMode
         child = need_limb(d["child_limb"], f"joint {d['name']!r}")
         if parent == child:
             raise ConfigError(f"joint {d['name']!r} connects limb {parent!r} to itself", path=where)
-        if d.get("bend_back_max_rad") is not None and next(b.parent for b in limbs if b.name == parent) is None:
+        if d.get("bend_back_max_rad") is not None and parent_of[parent] is None:
             # backwards is the grandparent's: a joint on the root limb has none
             raise ConfigError(f"joint {d['name']!r} has bend_back_max_rad, but its parent limb {parent!r} is the "
                               "root (the bend is measured in the grandparent's forward)", path=where)  # fmt: skip

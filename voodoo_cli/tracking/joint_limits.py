@@ -17,7 +17,7 @@ forearms bent backwards on from frame to frame. Three kinds:
   back; the parent's own roll cannot say which way is forward, since a cylinder looks the same turned
   about its axis, so the upper arm's swing from the torso says it. Applied where a tracked frame starts
   (the prediction), not in the ICP steps: limited in every step, a forearm fought the points wrongly
-  assigned to it, and the fight turned the upper arm and the torso (the matrix 53.0 -> 66.6 mm).
+  assigned to it, and the fight turned the upper arm and the torso (the 18 logs, every frame: 53.0 -> 66.6 mm).
 
 A limb past a limit is turned back onto it about the parent's anchor point (the joint). Only that limb
 moves: its children follow through their bands in the next steps, as they follow any other change.
@@ -236,8 +236,8 @@ def limit_bends(T: np.ndarray, limits: BendLimits | None) -> None:
     if out.size == 0:
         return
     m = limits.min_forward[out]
-    rest = child[out] - lead[out, None] * forward[out]  # the child's axis without its backward part
-    rest /= np.maximum(np.linalg.norm(rest, axis=1, keepdims=True), 1e-12)
-    allowed = m[:, None] * forward[out] + np.sqrt(1.0 - m * m)[:, None] * rest
+    across = child[out] - lead[out, None] * forward[out]  # the child's axis without its backward part
+    across /= np.maximum(np.linalg.norm(across, axis=1, keepdims=True), 1e-12)
+    allowed = m[:, None] * forward[out] + np.sqrt(1.0 - m * m)[:, None] * across
     _turn_onto(T, limits.child[out], limits.parent[out], limits.pivot_parent[out], T[limits.grand[out], :3, :3],
                child[out], allowed)  # fmt: skip

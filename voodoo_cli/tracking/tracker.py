@@ -314,7 +314,7 @@ class Tracker:
             fit_measurements = without_points(measurements, scene)
             fit_points, fit_weights = np.ascontiguousarray(points[:, ~scene]), weights[~scene]
         s_background = self.clock() - t_background
-        if not initialising:
+        if not initialising and self.tables.bend_limits is not None:
             # an elbow bent backwards is carried on by the prediction frame after frame, with the data
             # holding it there (the seen forearm is beyond its closest-point reach); the frame starts
             # with it bent no further back than the limit. Only the start: limited in every ICP step the
