@@ -73,6 +73,25 @@ def test_points_near_the_person_never_teach_and_a_freed_voxel_is_forgotten():
     assert 0.8 <= first_free * 0.0667 <= 2.0  # ln(2 * 0.97...) * 2 s: the occupancy halves in ~1.3 s
 
 
+@pytest.mark.parametrize("hold", [True, False])
+def test_a_static_voxel_the_person_comes_near_stays_background_when_held(hold):
+    """A shelf learned for 3 s, then the person 5 cm from it for 3 s (its points no longer taught): held, it
+    is still background (faded, it stopped being one within 1.4 s and pulled the model onto itself); the
+    voxel of a point that moved away (nothing in it) fades either way."""
+    bg = _map(hold_near=hold)
+    shelf, gone = np.array([[5.2], [1.3], [1.0]]), np.array([[4.0], [-1.0], [0.5]])
+    both = np.hstack([shelf, gone])
+    for i in range(45):
+        bg.learn(int(i * 66.7e6), bg.voxels(both), np.ones(2, bool))
+    assert bg.background_mask(int(44 * 66.7e6), bg.voxels(both)).all()
+    for i in range(45, 90):  # the shelf's points now lie near the person; the other point is gone
+        bg.learn(int(i * 66.7e6), bg.voxels(shelf), np.zeros(1, bool))
+    stamp = int(89 * 66.7e6)
+    assert bool(bg.background_mask(stamp, bg.voxels(shelf))[0]) is hold
+    assert not bg.background_mask(stamp, bg.voxels(gone)).any()
+    assert load_settings().background.hold_near_person  # the shipped settings hold
+
+
 def test_a_map_taught_longer_ago_than_its_memory_removes_nothing_and_starts_afresh():
     """Frames seconds apart (the real RGB-D log: 5 frames over 90 s) never build a map."""
     bg = _map()
@@ -160,3 +179,6 @@ def test_settings_files_from_before_have_no_background(human):
     doc = load_settings().to_json()
     del doc["background"]
     assert settings_from_json(doc).background.voxel_m == 0.0
+    doc = load_settings().to_json()
+    del doc["background"]["hold_near_person"]
+    assert not settings_from_json(doc).background.hold_near_person  # faded, as it did before

@@ -53,11 +53,13 @@ def _distinct(sorted_keys: np.ndarray) -> np.ndarray:
 class StaticBackground:
     """The map of static voxels of one track (`tracking.settings.Background`)."""
 
-    def __init__(self, voxel_m: float, memory_s: float, min_occupancy: float, body_margin_m: float) -> None:
+    def __init__(self, voxel_m: float, memory_s: float, min_occupancy: float, body_margin_m: float,
+                 hold_near: bool = False) -> None:  # fmt: skip
         self.voxel_m = voxel_m
         self.memory_s = memory_s
         self.min_occupancy = min_occupancy
         self.body_margin_m = body_margin_m
+        self.hold_near = hold_near
         self._keys = np.empty(0, np.int64)  # sorted voxel keys
         self._occupancy = np.empty(0)  # (K,) in [0, 1]
         self._static = np.empty(0, np.int64)  # sorted keys with occupancy >= min_occupancy
@@ -107,8 +109,17 @@ class StaticBackground:
             dt_s = 0.0
         # a first frame (dt 0) counts like a frame of a 15 Hz log
         keep = math.exp(-(dt_s if dt_s > 0 else 1 / 15) / self.memory_s)
-        hits = _distinct(frame.sorted_keys[away[frame.order]])
+        in_order = away[frame.order]
+        hits = _distinct(frame.sorted_keys[in_order])
         occupancy = self._occupancy * keep
+        if self.hold_near and self._keys.size:
+            # a voxel with points near the person is not seen free: it keeps its occupancy. Faded, the shelf a
+            # person walks up to stopped being background within a second and pulled the model onto itself
+            near = np.setdiff1d(_distinct(frame.sorted_keys[~in_order]), hits, assume_unique=True)
+            j = np.searchsorted(self._keys, near)
+            held = j < self._keys.size
+            held[held] = self._keys[j[held]] == near[held]
+            occupancy[j[held]] = self._occupancy[j[held]]
         at = np.searchsorted(self._keys, hits)
         known = at < self._keys.size
         known[known] = self._keys[at[known]] == hits[known]

@@ -430,9 +430,11 @@ def calibrate(
     stand-in with the same `track`); `tracker_settings` are the run's. Never raises for data that does not
     allow a calibration: the result says why and carries the body as given.
     """
-    # the calibration searches the proportions itself (step 5): the tracker's own search while tracking
-    # (`proportions.trials`) is off in every tracking of the window and of the log
-    run_settings, tracker_settings = tracker_settings, tracker_settings.replace({"proportions.trials": 0})
+    # the calibration searches the proportions itself (step 5) and reads the girth itself (step 2): the
+    # tracker's own search and reading while tracking (`proportions`, `girth`) are off in every tracking
+    # of the window and of the log
+    run_settings = tracker_settings
+    tracker_settings = tracker_settings.replace({"proportions.trials": 0, "girth.frames": 0})
     fixed_settings = tracker_settings.replace({"init.scale_to_height": False})
     base_report: dict[str, Any] = {
         "method": METHOD,

@@ -194,6 +194,7 @@ class Background:
     memory_s: float = 2.0  # time constant of a voxel's occupancy (exponential moving average)
     min_occupancy: float = 0.5  # voxels at least this often occupied are background
     body_margin_m: float = 0.15  # only points this far outside the tracked body's box teach the map
+    hold_near_person: bool = False  # voxels with points within that margin keep their occupancy (False: fade)
 
 
 @dataclass(frozen=True)
@@ -206,6 +207,22 @@ class LaserLegs:
     robust_scale_m: float = 0.2  # the pull's weight falls as 1 / (1 + (distance / scale)^2)
     max_from_root_m: float = 0.5  # sections farther from the torso's origin (in the scan plane) are no leg
     claim_m: float = 0.12  # a section this near a shin's crossing is that shin's: no other shin takes it
+
+
+@dataclass(frozen=True)
+class Girth:
+    frames: int = 0  # well-fitted tracked frames whose outlines are read (0: off, as for a settings file from before)
+    spacing_s: float = 0.1  # the frames kept are at least this far apart
+    groups: tuple[str, ...] = ("torso", "upper_leg")  # limb groups whose outline width is read
+    min_instances: int = 8  # limb views (frame x limb) needed; fewer keep the body's girth
+    dead_band_rel: float = 0.05  # a measured ratio this close to 1 keeps the body's girth
+    min_ratio: float = 0.75
+    max_ratio: float = 1.3
+    keep_groups: tuple[str, ...] = ("head",)  # limb groups whose radii are not scaled
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "groups", tuple(str(g) for g in self.groups))
+        object.__setattr__(self, "keep_groups", tuple(str(g) for g in self.keep_groups))
 
 
 @dataclass(frozen=True)
@@ -227,6 +244,7 @@ class TrackerSettings:
     proportions: Proportions = Proportions()
     background: Background = Background()
     laser_legs: LaserLegs = LaserLegs()
+    girth: Girth = Girth()
 
     def to_json(self) -> dict[str, Any]:
         """The settings file format (as written into every pose-sequence header)."""

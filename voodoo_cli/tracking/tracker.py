@@ -21,8 +21,10 @@ from voodoo_cli.sensors.types import Measurements
 from voodoo_cli.tracking.background import StaticBackground
 from voodoo_cli.tracking.boxes import PointGroups, body_box_mask, candidate_pairs, downsample, resolve_overlap
 from voodoo_cli.tracking.calibrate_body import with_length_ratio
+from voodoo_cli.tracking.calibrate_fit import FitFrame
 from voodoo_cli.tracking.features import associate_rays, depth_only, sensor_limb_rows, without_points, without_rays
 from voodoo_cli.tracking.fit_quality import FieldOfView, ViewGrid, fit_score, surface_samples
+from voodoo_cli.tracking.girth import GirthEstimate, with_girth
 from voodoo_cli.tracking.heading import face_ray, mirror_limbs, turn_around
 from voodoo_cli.tracking.icp import BodyTables, FrameInputs, IcpResult, body_tables, run_icp
 from voodoo_cli.tracking.init import (
@@ -68,6 +70,9 @@ _BOW_MARGIN = 0.1  # a bowed initialisation hypothesis must score this much (rel
 _POSTURE_MARGIN = 0.05  # an arm posture hypothesis must score this much (relative) better than the arm down
 _SHIFT_FACTOR = 3  # this many times search.min_unexplained unexplained points: the whole body is tried shifted
 _MAX_SHIFT_M = 0.4  # ... toward them by at most this much (a person gliding 5 m/s: 0.4 m a frame at 15 Hz)
+# the frames the girth is read from: well fitted, as `--calibrate`'s good frames (calibration-settings.json)
+_GIRTH_MAX_RESIDUAL_M = 0.04
+_GIRTH_MIN_INLIERS = 0.6
 # the support at the frame's start (the prediction) collapsed: below this times the recent median (a 0.42 m
 # jump of a walking person: 0.06 of 0.70; a quick sidestep out of the view, 2.5 m/s: 0.32 of 0.85)
 _START_COLLAPSE_RATIO = 0.25
@@ -149,8 +154,10 @@ class Tracker:
         self.searched = 0  # limb chains searched again while tracking (`_search_limbs`), and those replaced
         self.replaced = 0
         self._proportions = ProportionTrials(settings.proportions, body)  # the legs' length (proportions.py)
+        self._girth = GirthEstimate(settings.girth, body)  # the limbs' radii (girth.py)
         bg = settings.background
-        self._background = StaticBackground(bg.voxel_m, bg.memory_s, bg.min_occupancy, bg.body_margin_m)
+        self._background = StaticBackground(bg.voxel_m, bg.memory_s, bg.min_occupancy, bg.body_margin_m,
+                                            bg.hold_near_person)
         self.n_background = 0  # the current frame's free points removed as static background
 
     def _set_body(self, body: BodyModel) -> None:
@@ -195,6 +202,8 @@ class Tracker:
             result.timing.seconds["total"] = self.clock() - t_start
         if result.status == "tracking" and init is None:
             self._proportions.count_tracked()
+            if has_points:
+                self._read_girth(stamp_ns, measurements, result)
         if not (tracked and result.status == "lost" and has_points):
             return result
         given_up = self._snapshot()
@@ -235,6 +244,23 @@ class Tracker:
         if chosen is not None and chosen != 1.0:
             self._set_body(trials.variant(self.body, chosen, lambda: with_length_ratio(self.body, limbs, chosen)))
             self._base_body = with_length_ratio(self._base_body, limbs, chosen)
+
+    def _read_girth(self, stamp_ns: int, measurements: Measurements, result: FrameResult) -> None:
+        """Offer a well-fitted frame of a track that sees the whole person to the girth reading (girth.py);
+        once it decides on another girth, go on with that body (and re-initialise with it)."""
+        if self._provisional or not self._girth.wants(stamp_ns):
+            return
+        if result.residual_m > _GIRTH_MAX_RESIDUAL_M or result.inlier_ratio < _GIRTH_MIN_INLIERS:
+            return
+        frame = FitFrame(index=0, limb2fixed=np.stack([result.limb2fixed[n] for n in self.body.limb_names]),
+                         body=self.body, points_xyz=np.asarray(measurements.points_xyz, dtype=float).reshape(-1, 3),
+                         weights=np.asarray(measurements.point_weights, dtype=float), up=self.up_fixed,
+                         floor=self._floor)  # fmt: skip
+        decision = self._girth.offer(stamp_ns, frame)
+        if decision is not None and decision.ratio != 1.0:
+            keep = self.settings.girth.keep_groups
+            self._set_body(with_girth(self.body, decision.ratio, keep))
+            self._base_body = with_girth(self._base_body, decision.ratio, keep)
 
     def _track(
         self, stamp_ns: int, measurements: Measurements, init: dict[str, np.ndarray] | None = None
