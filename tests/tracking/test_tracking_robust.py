@@ -139,6 +139,22 @@ def test_walking_backwards_turns_the_model_and_swaying_does_not(human):
     assert _walk_turns(human, sway, min_straightness=0.0)
 
 
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_a_walk_fitted_with_jitter_is_still_straight_and_a_jittered_sway_is_not(human, seed):
+    """The fitted root of a walker 4 m away jitters by centimetres a frame. Summed frame by frame, 3 cm of
+    jitter makes a steady 0.8 m/s walk read 0.55-0.75 straight (below the 0.8 the check asks); measured in
+    chords of a third of the window it stays a walk and is turned, at 15 and 30 Hz. The same jitter on
+    the sway does not make it a walk."""
+    for rate_hz in (15.0, 30.0):
+        rng = np.random.default_rng(seed)
+        t = np.arange(int(2 * rate_hz)) / rate_hz
+        jitter = rng.normal(0.0, 0.03, (t.size, 2))
+        walk = np.column_stack([-0.8 * t, np.zeros_like(t)]) + jitter
+        assert _walk_turns(human, walk, rate_hz=rate_hz), rate_hz
+        sway = np.column_stack([0.2 * np.sin(2 * np.pi * 1.0 * t), 0.02 * np.cos(2 * np.pi * 0.5 * t)]) + jitter
+        assert not _walk_turns(human, sway, rate_hz=rate_hz), rate_hz
+
+
 # --- loss and recovery --------------------------------------------------------------------------------
 
 

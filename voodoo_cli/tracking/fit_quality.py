@@ -112,9 +112,13 @@ class FitScore:
 
 
 class ViewGrid:
-    """Nearest horizontal range per (azimuth, height) cell of a set of points (3, N), fixed frame."""
+    """Nearest horizontal range per (azimuth, height) cell of a set of points (3, N), fixed frame.
 
-    def __init__(self, points: np.ndarray, basis: np.ndarray) -> None:
+    With `background` (N,) bool (the static background's points, `background.py`), `static` marks the
+    cells whose nearest point is background: a model surface seen there lies on the scene, not on the
+    person (a shelf the walker passes is as near as the walker's arm would be)."""
+
+    def __init__(self, points: np.ndarray, basis: np.ndarray, background: np.ndarray | None = None) -> None:
         self.basis = basis  # (3, 3) rows: two horizontal unit vectors and up
         az, rng, h = self._polar(points)
         self.az0 = float(az.min()) if az.size else 0.0
@@ -123,6 +127,12 @@ class ViewGrid:
         self.shape = (int(ia.max()) + 2 if ia.size else 1, int(ih.max()) + 2 if ih.size else 1)
         self.nearest = np.full(self.shape, np.inf)
         np.minimum.at(self.nearest, (ia, ih), rng)
+        self.static: np.ndarray | None = None
+        if background is not None and np.any(background):
+            nearest_fg = np.full(self.shape, np.inf)
+            fg = ~np.asarray(background, dtype=bool)
+            np.minimum.at(nearest_fg, (ia[fg], ih[fg]), rng[fg])
+            self.static = np.isfinite(self.nearest) & (self.nearest < nearest_fg)
 
     def _polar(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         local = self.basis @ points
@@ -134,12 +144,20 @@ class ViewGrid:
 
     def seen_range(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(range of each point (N,), nearest measured range in its cell (N,), inf where empty/outside)."""
+        rng, seen, _ = self.seen(points)
+        return rng, seen
+
+    def seen(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`seen_range` plus (N,) bool: the cell's nearest point is static background (all False without)."""
         az, rng, h = self._polar(points)
         ia, ih = self._cells(az, h)
         inside = (ia >= 0) & (ia < self.shape[0]) & (ih >= 0) & (ih < self.shape[1])
         seen = np.full(rng.shape, np.inf)
         seen[inside] = self.nearest[ia[inside], ih[inside]]
-        return rng, seen
+        static = np.zeros(rng.shape, dtype=bool)
+        if self.static is not None:
+            static[inside] = self.static[ia[inside], ih[inside]]
+        return rng, seen, static
 
 
 def surface_samples(params: np.ndarray, n_around: int = 12, n_along: int = 8) -> tuple[np.ndarray, np.ndarray]:
@@ -198,10 +216,11 @@ def fit_score(
         n_facing = int(np.count_nonzero(facing))
         facing &= field.inside(world.T, view.basis)
         in_view = float(np.count_nonzero(facing) / n_facing) if n_facing else 0.0
-    rng, seen = view.seen_range(world[facing].T)
+    rng, seen, static = view.seen(world[facing].T)
     unhidden = seen > rng - _OCCLUSION_M  # includes empty cells (inf): nothing there, or outside the view
     compared = np.isfinite(seen) & unhidden
-    cost = np.minimum(np.abs(rng[compared] - seen[compared]), tau_m)
+    # a sample on (or in front of) the static scene is seen through: the person is not where the shelf is
+    cost = np.where(static[compared], tau_m, np.minimum(np.abs(rng[compared] - seen[compared]), tau_m))
     m2d = float(np.sqrt(np.mean(cost**2))) if cost.size else float(tau_m)
     # the support weighs each sample by how squarely it faces the sensor: a sample on the model's outline
     # is seen at a grazing angle (mixed pixels, dropouts), and a person thinner than the model leaves the
@@ -211,5 +230,5 @@ def fit_score(
     w = -outward[facing] / np.maximum(np.linalg.norm(n_h, axis=1) * np.linalg.norm(horizontal[facing], axis=1), 1e-9)
     w = np.clip(w, 0.0, 1.0)
     total_w = float(np.sum(w[unhidden]))
-    support = float(np.sum(w[compared & (seen < rng + tau_m)]) / total_w) if total_w > 0 else 0.0
+    support = float(np.sum(w[compared & (seen < rng + tau_m) & ~static]) / total_w) if total_w > 0 else 0.0
     return FitScore(d2m, m2d, int(cost.size), support, in_view)

@@ -59,6 +59,8 @@ from voodoo_cli.tracking.types import STAGES, STEP_STAGES, FrameResult, FrameTim
 __all__ = ["Tracker"]
 
 _HISTORY = 3
+_PATH_CHORDS = 3  # the heading check measures the root's path over its window in this many chords
+_SUSTAINED_WINDOWS, _SUSTAINED_SHARE = 2.0, 0.7  # ... and asks the walk to go on over two windows
 _HEADING_TIE = 0.03  # initialisation fits whose scores are within 3 % of the best are a tie (front / back)
 # a periodic check (`init.recheck_s`) replaces the track only by a fresh start scoring this much better
 _RECHECK_MARGIN = 0.05
@@ -353,7 +355,7 @@ class Tracker:
         result = run_icp(start, frame, self.tables, step_settings,
                          s.icp.init_steps if initialising else s.icp.max_steps, self.clock)  # fmt: skip
         poses = result.limb2fixed
-        support = self._support(points, poses)
+        support = self._support(points, poses, scene)
         in_view = 1.0 if self.last_fit is None else self.last_fit.in_view
         bad = frame_is_bad(s.loss, counts[0], result.inlier_ratio, result.residual_m, support, in_view)
         if rays_only:  # 2D-only: lost when no feature could be associated
@@ -364,7 +366,8 @@ class Tracker:
             or self._implausible_jump(int(stamp_ns), poses)
             or self._support_collapsed(support, counts[0])
             or (self._support_dropped(support)
-                and self._support_collapsed(self._start_support(points, start), counts[0], _START_COLLAPSE_RATIO))
+                and self._support_collapsed(self._start_support(points, start, scene), counts[0],
+                                            _START_COLLAPSE_RATIO))
         ):
             # no person moves like that between two frames, and a person does not vanish from under a model
             # that fitted well a frame ago: the person jumped in the data or the model was carried off; lose
@@ -374,10 +377,10 @@ class Tracker:
             self._history.clear()
         t_search = self.clock()
         if status == "tracking" and not initialising and not rays_only:
-            searched = self._search_limbs(poses, points, weights, measurements)
+            searched = self._search_limbs(poses, fit_points, fit_weights, fit_measurements, points, scene)
             if searched is not poses:
                 poses = searched
-                support = self._support(points, poses)
+                support = self._support(points, poses, scene)
         s_search = self.clock() - t_search
         if status == "lost" or initialising:
             self._recent_support.clear()
@@ -678,15 +681,19 @@ class Tracker:
             poses, score = best if best[1].total_m < plain[1].total_m * (1.0 - margin) else plain
         return poses, score
 
-    def _search_limbs(self, poses: np.ndarray, points: np.ndarray, weights: np.ndarray,
-                      measurements: Measurements) -> np.ndarray:
+    def _search_limbs(self, poses: np.ndarray, points: np.ndarray, weights: np.ndarray, measurements: Measurements,
+                      view_points: np.ndarray | None = None, background: np.ndarray | None = None) -> np.ndarray:
         """Find an arm or a leg that the frame's ICP left behind (`limb_search.py`): each chain with at
         least `search.min_unexplained` unexplained points of the person within its reach is started from
         every posture of its kind (`CHAIN_POSTURES`), each fitted by `search.steps` ICP steps and scored
         like the initialisation's hypotheses (`fit_score`; only the `search.candidates` best as they stand
         are fitted); the best replaces the fitted poses (L, 4, 4) when it scores `search.margin` (relative)
         better. In the first frame after a (re)initialisation, with `_SHIFT_FACTOR` times as many unexplained
-        points, the whole body is also tried moved toward them. Points (3, N) and weights (N,) fixed frame."""
+        points, the whole body is also tried moved toward them. Points (3, N) and weights (N,) fixed frame:
+        the frame's without its static background, which is neither to be explained nor fitted; the view
+        is `view_points` (3, M), all of the frame's, with `background` (M,) bool marking the static ones
+        (`ViewGrid`): the wall seen through a limb is evidence, and a limb laid onto a shelf beside the
+        person explains nothing (the walker passing a shelf at 4.5 m had an arm, then a leg, moved onto it)."""
         s = self.settings
         ss = s.search
         if ss.min_unexplained <= 0:
@@ -704,7 +711,10 @@ class Tracker:
         todo += [("arm", side) for side in free if ("arm", side) in self._chains and ("arm", side) not in todo]
         if not todo:
             return poses
-        view = ViewGrid(points, horizontal_basis(self.up_fixed))
+        if view_points is None:
+            view = ViewGrid(points, horizontal_basis(self.up_fixed))
+        else:
+            view = ViewGrid(view_points, horizontal_basis(self.up_fixed), background)
         score = self._score(cluster, view, poses)
         self.searched += len(todo)
 
@@ -888,9 +898,10 @@ class Tracker:
         up = self.up_fixed
         root_xyz = poses[self._root, :3, 3]
         self._track_xyz.append((stamp_ns, root_xyz.copy()))
-        while self._track_xyz and stamp_ns - self._track_xyz[0][0] > h.window_s * 1e9:
+        while self._track_xyz and stamp_ns - self._track_xyz[0][0] > _SUSTAINED_WINDOWS * h.window_s * 1e9:
             self._track_xyz.pop(0)
-        t0, p0 = self._track_xyz[0]
+        recent = [(t, p) for t, p in self._track_xyz if stamp_ns - t <= h.window_s * 1e9]
+        t0, p0 = recent[0]
         dt = (stamp_ns - t0) * 1e-9
         if dt < 0.5 * h.window_s or h.frames <= 0:
             return poses
@@ -901,15 +912,44 @@ class Tracker:
         fwd /= max(np.linalg.norm(fwd), 1e-9)
         backwards = speed > h.min_speed_mps and fwd @ v / speed < -h.min_cosine
         if backwards and h.min_straightness > 0:
-            # a walk goes straight; a person staying in place (swaying, hopping, a treadmill) moves back and
-            # forth, and a half swing backwards is no walk (in-place motion capture: 0.3-0.6 m/s over 0.6 s)
-            steps = np.diff(np.array([p for _, p in self._track_xyz]), axis=0)
-            steps -= np.outer(steps @ up, up)
-            backwards = speed * dt >= h.min_straightness * float(np.linalg.norm(steps, axis=1).sum())
+            backwards = self._walked_straight(recent, speed * dt, v / speed, h.min_straightness, h.window_s)
         self._backwards = self._backwards + 1 if backwards else 0
         if self._backwards < h.frames:
             return poses
         return self._turn_track(poses)
+
+    def _walked_straight(self, recent: list[tuple[int, np.ndarray]], displacement_m: float, direction: np.ndarray,
+                         min_straightness: float, window_s: float) -> bool:
+        """Whether the root's horizontal path over the heading window (`recent`: (stamp_ns, (3,) position)
+        pairs, the last `window_s`; `displacement_m` from its first to its last along the unit `direction`)
+        is a walk rather than a person staying in place (swaying, hopping, a treadmill), who moves back and
+        forth: a half swing backwards is no walk (in-place motion capture: 0.3-0.6 m/s over 0.6 s).
+
+        Straight frame by frame (the displacement at least `min_straightness` of the path summed over the
+        window's frames), or straight in `_PATH_CHORDS` chords and going on that way over
+        `_SUSTAINED_WINDOWS` windows at `_SUSTAINED_SHARE` of the speed. The fitted root jitters a few
+        centimetres a frame at 4 m, and summed frame by frame the jitter made a straight walk a crooked one
+        (0.55-0.77 against 0.8: a walker at 4.3 m stayed turned round for 3 s; at 30 Hz twice as many steps
+        sum twice the jitter); the chords see through the jitter but also through the reversal of a hop,
+        which the longer span catches (it reverses within a second)."""
+        up = self.up_fixed
+
+        def path_m(track: np.ndarray) -> float:
+            steps = np.diff(track, axis=0)
+            steps -= np.outer(steps @ up, up)
+            return float(np.linalg.norm(steps, axis=1).sum())
+
+        track = np.array([p for _, p in recent])
+        if displacement_m >= min_straightness * path_m(track):
+            return True
+        picks = np.unique(np.rint(np.linspace(0, len(track) - 1, _PATH_CHORDS + 1)).astype(int))
+        if displacement_m < min_straightness * path_m(track[picks]):
+            return False
+        (t_long, p_long), (t_now, p_now) = self._track_xyz[0], self._track_xyz[-1]
+        span_s = (t_now - t_long) * 1e-9
+        speed = displacement_m / max((recent[-1][0] - recent[0][0]) * 1e-9, 1e-9)
+        ahead_m = float((p_now - p_long) @ direction)
+        return span_s >= 0.95 * _SUSTAINED_WINDOWS * window_s and ahead_m >= _SUSTAINED_SHARE * speed * span_s
 
     def _turn_track(self, poses: np.ndarray) -> np.ndarray:
         """`poses` (L, 4, 4) turned around (`heading.turn_around`), with the prediction history relabelled
@@ -1027,13 +1067,14 @@ class Tracker:
         m = self.settings.loss.min_points
         return n_body_box < m <= n_points
 
-    def _support(self, points: np.ndarray, poses: np.ndarray) -> float:
+    def _support(self, points: np.ndarray, poses: np.ndarray, background: np.ndarray | None = None) -> float:
         """Fraction of the model's visible surface that the sensor saw where the model is (0..1).
 
         Low when the person left (the model stands on nothing), jumped away or walked out of the view.
-        Looks at the points (3, N) in the body box at the final poses (also kept as `last_fit`).
+        Looks at the points (3, N) in the body box at the final poses (also kept as `last_fit`); surface
+        seen on the static `background` (N,) bool supports nothing (`ViewGrid`).
         """
-        self.last_fit = self._support_fit(points, poses)
+        self.last_fit = self._support_fit(points, poses, background)
         return 0.0 if self.last_fit is None else self.last_fit.support
 
     def _support_dropped(self, support: float) -> bool:
@@ -1041,20 +1082,22 @@ class Tracker:
         (about 0.8 ms, 6 % of a frame; most frames keep their support)."""
         return bool(self._recent_support and support < _START_CHECK_BELOW * np.median(self._recent_support))
 
-    def _start_support(self, points: np.ndarray, start: np.ndarray) -> float:
+    def _start_support(self, points: np.ndarray, start: np.ndarray, background: np.ndarray | None = None) -> float:
         """`_support` at the frame's start poses (L, 4, 4), the prediction: a person who jumped is no longer
         under it, though the ICP may carry the model half-way after them onto a fit that still touches
         them (the walk's 0.42 m diagonal jump: support 0.84 before, 0.51 after the fit, 0.06 at the start)."""
-        fit = self._support_fit(points, start)
+        fit = self._support_fit(points, start, background)
         return 0.0 if fit is None else fit.support
 
-    def _support_fit(self, points: np.ndarray, poses: np.ndarray):
+    def _support_fit(self, points: np.ndarray, poses: np.ndarray, background: np.ndarray | None = None):
         """The FitScore behind `_support` at the poses (L, 4, 4); None without points in the body box."""
         s = self.settings
-        near = points[:, body_box_mask(points, poses, self.tables.params, s.body_box.enlargement_m)]
+        in_box = body_box_mask(points, poses, self.tables.params, s.body_box.enlargement_m)
+        near = points[:, in_box]
         if near.shape[1] == 0:
             return None
-        return self._score(np.zeros((3, 0)), ViewGrid(near, horizontal_basis(self.up_fixed)), poses)
+        view = ViewGrid(near, horizontal_basis(self.up_fixed), None if background is None else background[in_box])
+        return self._score(np.zeros((3, 0)), view, poses)
 
     def _yaw_of(self, limb2fixed: np.ndarray, facing2fixed: np.ndarray) -> float:
         """Heading (rad, about up) of a root pose relative to a body frame facing the sensor."""
