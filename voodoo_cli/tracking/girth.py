@@ -23,25 +23,27 @@ The bookkeeping is here; the tracker offers the frames and swaps the body (`Trac
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from functools import cache
 
 import numpy as np
 
 from voodoo_cli.model import BodyModel
+from voodoo_cli.tracking.calibrate import load_calibration_settings
 from voodoo_cli.tracking.calibrate_body import limb_groups, resized_body
 from voodoo_cli.tracking.calibrate_fit import FitFrame, FitSettings, assign_points, silhouette_width_ratio
 from voodoo_cli.tracking.settings import Girth
 
 __all__ = ["GirthEstimate", "with_girth"]
 
-# the point assignment of the width reading: what `--calibrate` ships (calibration-settings.json "fit");
-# only `assign_max_m`, `max_points_per_limb` and the floor margin matter to it
-_ASSIGN = FitSettings(
-    assign_max_m=0.06, max_points_per_limb=400, min_points_per_instance=8, point_sigma_m=0.02,
-    joint_sigma_m=0.015, floor_sigma_m=0.02, robust_scale=2.0, length_prior_rel=0.04, radius_prior_rel=0.25,
-    aspect_prior_rel=0.05, taper_prior_rel=0.15, rotation_prior_rad=0.1, translation_prior_m=0.05,
-    joint_target="partner", radii="width", min_fit_radius_m=0.05, max_evaluations=60,
-)  # fmt: skip
+_MAX_POINTS_PER_LIMB = 400  # as the tracker's own downsampling cap; `--calibrate` ships 120
+
+
+@cache
+def _assign_settings() -> FitSettings:
+    """The point assignment of the width reading: `--calibrate`'s (calibration-settings.json "fit", of which
+    `assign_points` uses the distance and the points per limb), with `_MAX_POINTS_PER_LIMB`."""
+    return replace(load_calibration_settings().fit, max_points_per_limb=_MAX_POINTS_PER_LIMB)
 
 
 def with_girth(body: BodyModel, ratio: float, keep_groups: tuple[str, ...] = ("head",)) -> BodyModel:
@@ -93,7 +95,7 @@ class GirthEstimate:
             return None
         s = self.settings
         frames, self._frames = self._frames, []
-        assigned = [assign_points(f, _ASSIGN) for f in frames]
+        assigned = [assign_points(f, _assign_settings()) for f in frames]
         width = silhouette_width_ratio(self.limbs, frames, assigned)
         if width is None or width.instances < s.min_instances:
             self.decision = GirthDecision(np.nan, 0 if width is None else width.instances, 1.0)

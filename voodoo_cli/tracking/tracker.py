@@ -682,7 +682,7 @@ class Tracker:
         return poses, score
 
     def _search_limbs(self, poses: np.ndarray, points: np.ndarray, weights: np.ndarray, measurements: Measurements,
-                      view_points: np.ndarray | None = None, background: np.ndarray | None = None) -> np.ndarray:
+                      view_points: np.ndarray, background: np.ndarray | None) -> np.ndarray:
         """Find an arm or a leg that the frame's ICP left behind (`limb_search.py`): each chain with at
         least `search.min_unexplained` unexplained points of the person within its reach is started from
         every posture of its kind (`CHAIN_POSTURES`), each fitted by `search.steps` ICP steps and scored
@@ -692,7 +692,7 @@ class Tracker:
         points, the whole body is also tried moved toward them. Points (3, N) and weights (N,) fixed frame:
         the frame's without its static background, which is neither to be explained nor fitted; the view
         is `view_points` (3, M), all of the frame's, with `background` (M,) bool marking the static ones
-        (`ViewGrid`): the wall seen through a limb is evidence, and a limb laid onto a shelf beside the
+        (None: no map; `ViewGrid`): the wall seen through a limb is evidence, and a limb laid onto a shelf beside the
         person explains nothing (the walker passing a shelf at 4.5 m had an arm, then a leg, moved onto it)."""
         s = self.settings
         ss = s.search
@@ -711,10 +711,7 @@ class Tracker:
         todo += [("arm", side) for side in free if ("arm", side) in self._chains and ("arm", side) not in todo]
         if not todo:
             return poses
-        if view_points is None:
-            view = ViewGrid(points, horizontal_basis(self.up_fixed))
-        else:
-            view = ViewGrid(view_points, horizontal_basis(self.up_fixed), background)
+        view = ViewGrid(view_points, horizontal_basis(self.up_fixed), background)
         score = self._score(cluster, view, poses)
         self.searched += len(todo)
 
@@ -912,26 +909,26 @@ class Tracker:
         fwd /= max(np.linalg.norm(fwd), 1e-9)
         backwards = speed > h.min_speed_mps and fwd @ v / speed < -h.min_cosine
         if backwards and h.min_straightness > 0:
-            backwards = self._walked_straight(recent, speed * dt, v / speed, h.min_straightness, h.window_s)
+            backwards = self._walked_straight(recent, v)
         self._backwards = self._backwards + 1 if backwards else 0
         if self._backwards < h.frames:
             return poses
         return self._turn_track(poses)
 
-    def _walked_straight(self, recent: list[tuple[int, np.ndarray]], displacement_m: float, direction: np.ndarray,
-                         min_straightness: float, window_s: float) -> bool:
+    def _walked_straight(self, recent: list[tuple[int, np.ndarray]], v_mps: np.ndarray) -> bool:
         """Whether the root's horizontal path over the heading window (`recent`: (stamp_ns, (3,) position)
-        pairs, the last `window_s`; `displacement_m` from its first to its last along the unit `direction`)
+        pairs, the last `heading.window_s`; `v_mps` (3,) its horizontal velocity from the first to the last)
         is a walk rather than a person staying in place (swaying, hopping, a treadmill), who moves back and
         forth: a half swing backwards is no walk (in-place motion capture: 0.3-0.6 m/s over 0.6 s).
 
-        Straight frame by frame (the displacement at least `min_straightness` of the path summed over the
+        Straight frame by frame (the displacement at least `heading.min_straightness` of the path summed over the
         window's frames), or straight in `_PATH_CHORDS` chords and going on that way over
         `_SUSTAINED_WINDOWS` windows at `_SUSTAINED_SHARE` of the speed. The fitted root jitters a few
         centimetres a frame at 4 m, and summed frame by frame the jitter made a straight walk a crooked one
         (0.55-0.77 against 0.8: a walker at 4.3 m stayed turned round for 3 s; at 30 Hz twice as many steps
         sum twice the jitter); the chords see through the jitter but also through the reversal of a hop,
         which the longer span catches (it reverses within a second)."""
+        h = self.settings.heading
         up = self.up_fixed
 
         def path_m(track: np.ndarray) -> float:
@@ -939,17 +936,18 @@ class Tracker:
             steps -= np.outer(steps @ up, up)
             return float(np.linalg.norm(steps, axis=1).sum())
 
+        speed = float(np.linalg.norm(v_mps))
+        displacement_m = speed * (recent[-1][0] - recent[0][0]) * 1e-9
         track = np.array([p for _, p in recent])
-        if displacement_m >= min_straightness * path_m(track):
+        if displacement_m >= h.min_straightness * path_m(track):
             return True
         picks = np.unique(np.rint(np.linspace(0, len(track) - 1, _PATH_CHORDS + 1)).astype(int))
-        if displacement_m < min_straightness * path_m(track[picks]):
+        if displacement_m < h.min_straightness * path_m(track[picks]):
             return False
         (t_long, p_long), (t_now, p_now) = self._track_xyz[0], self._track_xyz[-1]
         span_s = (t_now - t_long) * 1e-9
-        speed = displacement_m / max((recent[-1][0] - recent[0][0]) * 1e-9, 1e-9)
-        ahead_m = float((p_now - p_long) @ direction)
-        return span_s >= 0.95 * _SUSTAINED_WINDOWS * window_s and ahead_m >= _SUSTAINED_SHARE * speed * span_s
+        ahead_m = float((p_now - p_long) @ (v_mps / speed))
+        return span_s >= 0.95 * _SUSTAINED_WINDOWS * h.window_s and ahead_m >= _SUSTAINED_SHARE * speed * span_s
 
     def _turn_track(self, poses: np.ndarray) -> np.ndarray:
         """`poses` (L, 4, 4) turned around (`heading.turn_around`), with the prediction history relabelled
