@@ -248,7 +248,7 @@ def _track_resolved(
                         f"{log}: --init pose is in frame {run.init.frame_id!r}, the log's fixed frame is {fixed!r}"
                     )
                 header = run_header(run, log, fixed, sensors_used, sha, calibration)
-                outputs = stack.enter_context(LogOutputs(paths, header))
+                outputs = stack.enter_context(LogOutputs(paths, header, run.tracker_settings.smoothing))
                 tracker = _make_tracker(run.body, run.tracker_settings, frame.up_fixed, clock)
             t0 = clock()
             measurements = _build_measurements(frame, run.sensor_settings, fused)

@@ -77,9 +77,15 @@ def outputs_complete(paths: OutputPaths, settings_sha256: str) -> bool:
 class LogOutputs:
     """The three writers of one log, entered together; renamed together (poses last) on a clean exit."""
 
-    def __init__(self, paths: OutputPaths, header: dict[str, Any]) -> None:
+    def __init__(self, paths: OutputPaths, header: dict[str, Any], smoothing=None) -> None:
+        from voodoo_cli.outputs.smoothing import PoseSmoother
+
         self.paths = paths
         self.header = header
+        # the poses are written smoothed in time, a few frames behind (`outputs/smoothing.py`; `smoothing`
+        # the tracker settings' group, None: as tracked)
+        self._smoother = PoseSmoother(0.0) if smoothing is None else PoseSmoother(
+            smoothing.sigma_s, smoothing.reach_sigmas, smoothing.degree)
         self._stack = contextlib.ExitStack()
         self.frames = 0
         self.tracked = 0
@@ -102,8 +108,7 @@ class LogOutputs:
         counts = dict(getattr(measurements, "counts", {}) or {})
         if getattr(result, "skin_off_tone", 0):  # of counts["skin"], the blobs not of the person's skin tone
             counts["skin_off_tone"] = int(result.skin_off_tone)
-        self._poses.write(
-            frame_record(
+        record = frame_record(
                 t_ns=result.stamp_ns,
                 frame=index,
                 status=result.status,
@@ -115,8 +120,9 @@ class LogOutputs:
                 shapes=result.shapes,
                 joints_xyz=result.joints_xyz,
                 skin_tone_crcb=getattr(result, "skin_tone_crcb", None),
-            )
         )
+        for ready in self._smoother.push(record):
+            self._poses.write(ready)
         self._timing.write(
             timing_row(
                 frame=index,
@@ -132,6 +138,14 @@ class LogOutputs:
         self.icp_steps += int(result.icp_steps)
 
     def __exit__(self, exc_type, exc, tb) -> bool:
+        if exc_type is None:  # the frames the smoother still holds (the last run's end)
+            try:
+                for ready in self._smoother.flush():
+                    self._poses.write(ready)
+            except BaseException as error:  # the files are discarded as for any other failure
+                if not self._stack.__exit__(type(error), error, error.__traceback__):
+                    raise
+                return False
         return bool(self._stack.__exit__(exc_type, exc, tb))
 
 

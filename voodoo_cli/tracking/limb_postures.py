@@ -18,7 +18,7 @@ from voodoo_cli.model.body import BodyModel
 
 __all__ = [
     "ARM_POSTURES", "CHAIN_POSTURES", "LEG_POSTURES", "arm_sides", "chains", "pose_arm", "pose_chain",
-    "pose_chain_along", "reach_directions",
+    "pose_chain_along", "pose_chain_bend_kept", "reach_directions",
 ]  # fmt: skip
 
 
@@ -121,6 +121,30 @@ def pose_chain(body: BodyModel, limb2fixed: np.ndarray, kind: str, side: str, po
     if side == "r":
         u[1], f[1] = -u[1], -f[1]
     return pose_chain_along(body, limb2fixed, kind, side, Rb @ u, Rb @ f)
+
+
+def pose_chain_bend_kept(body: BodyModel, limb2fixed: np.ndarray, kind: str, side: str, posture: str,
+                         min_bend_rad: float) -> np.ndarray | None:
+    """`pose_chain` with the posture's upper limb, but the lower limb bent off it as the tracked one is off
+    the tracked upper limb (the least rotation taking the tracked upper limb's direction onto the
+    posture's, applied to the tracked lower limb's); None when the tracked chain is bent less than
+    `min_bend_rad` (the posture itself then).
+
+    The postures bend the knee one way each; a thigh raised faster than the ICP follows (a march's knee
+    rises 20 cm a frame) keeps the shank the ICP did follow, folded back behind it."""
+    up_i, low_i = chains(body, kind)[side]
+    u0, f0 = limb2fixed[up_i, :3, 2], limb2fixed[low_i, :3, 2]
+    if float(np.arccos(np.clip(u0 @ f0, -1.0, 1.0))) < min_bend_rad:
+        return None
+    rest = body.rest_limb2body()
+    Rb = (limb2fixed[body.limb_names.index(body.root)] @ np.linalg.inv(rest[body.root]))[:3, :3]
+    u = CHAIN_POSTURES[kind][posture][0].copy()
+    if side == "r":
+        u[1] = -u[1]
+    u = Rb @ u
+    R0 = limb2fixed[up_i, :3, :3]  # its z is u0
+    turn = _frame_along(u, None, R0) @ R0.T  # the least rotation taking u0 to u
+    return pose_chain_along(body, limb2fixed, kind, side, u, turn @ f0)
 
 
 def reach_directions(shoulder_xyz: np.ndarray, target_xyz: np.ndarray, upper_m: float, lower_m: float,

@@ -168,6 +168,12 @@ class Search:
     margin: float  # the best hypothesis must score this much (relative) better than the tracked fit
     candidates: int = 0  # postures fitted per chain: those scoring best as they stand (0: every posture)
     free_blobs: bool = True  # also search each arm within reach of a skin blob no feature holds (reaching for it)
+    # postures (`CHAIN_POSTURES` names) also started with the tracked bend of the lower limb under their upper
+    # limb (`limb_postures.pose_chain_bend_kept`; empty: the postures only, as for a settings file from before)
+    keep_bend: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "keep_bend", tuple(str(k) for k in self.keep_bend))
 
 
 @dataclass(frozen=True)
@@ -226,6 +232,15 @@ class Girth:
 
 
 @dataclass(frozen=True)
+class Smoothing:
+    # Gaussian in time over each run of tracked frames, as the poses are written (`outputs/smoothing.py`;
+    # 0: off, the frames' own fits, as for a settings file from before)
+    sigma_s: float = 0.0
+    reach_sigmas: float = 3.0  # frames this many sigma away are not mixed in (the writer's lag)
+    degree: int = 0  # of the polynomial in time fitted around each frame (0: the weighted mean)
+
+
+@dataclass(frozen=True)
 class TrackerSettings:
     """All tracker parameters, grouped by loop stage (see the schema's descriptions)."""
 
@@ -245,6 +260,7 @@ class TrackerSettings:
     background: Background = Background()
     laser_legs: LaserLegs = LaserLegs()
     girth: Girth = Girth()
+    smoothing: Smoothing = Smoothing()
 
     def to_json(self) -> dict[str, Any]:
         """The settings file format (as written into every pose-sequence header)."""

@@ -46,6 +46,7 @@ from voodoo_cli.tracking.limb_postures import (
     pose_arm,
     pose_chain,
     pose_chain_along,
+    pose_chain_bend_kept,
     reach_directions,
 )
 from voodoo_cli.tracking.limb_search import chains_to_search, surface_distances, unexplained_points
@@ -90,6 +91,7 @@ _FACE_CLEAR_M = 0.2  # a free skin blob this near the model's face point is the 
 # from them. Lower down a hanging hand touches the hip and the thigh.
 _BODY_CLEAR_M = 0.065
 _SHOULDER_TOP = 0.25
+_KEPT_BEND_MIN_RAD = np.deg2rad(20.0)  # a tracked chain bent less is its postures' straight ones (`search.keep_bend`)
 _SEARCH_CLUSTER_POINTS = 600  # the person's points a limb search scores with (as many as the initialisation's)
 
 
@@ -728,6 +730,12 @@ class Tracker:
                     self.replaced += 1
         for kind, side in todo:
             starts = [pose_chain(self.body, poses, kind, side, name) for name in CHAIN_POSTURES[kind]]
+            # ... and the `keep_bend` postures' upper limbs with the tracked bend below them: the postures
+            # bend a knee one way each, and a march's thigh rises faster than the ICP follows (20 cm a
+            # frame) while the shank the ICP did follow stays folded back behind it
+            bent = [pose_chain_bend_kept(self.body, poses, kind, side, name, _KEPT_BEND_MIN_RAD)
+                    for name in CHAIN_POSTURES[kind] if name in ss.keep_bend]  # fmt: skip
+            starts += [b for b in bent if b is not None]
             if 0 < ss.candidates < len(starts):
                 # only the postures that explain the view best as they stand are fitted (a fit costs
                 # `steps` ICP steps of the whole body, a score about a millisecond)
