@@ -14,9 +14,12 @@ import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from voodoo_cli.pipeline_config import ALL_SENSORS, ResolvedRun
+
+if TYPE_CHECKING:
+    from voodoo_cli.tracking.settings import Smoothing
 
 __all__ = ["LogOutputs", "OutputPaths", "log_identity", "output_paths", "outputs_complete", "run_header"]
 
@@ -77,7 +80,7 @@ def outputs_complete(paths: OutputPaths, settings_sha256: str) -> bool:
 class LogOutputs:
     """The three writers of one log, entered together; renamed together (poses last) on a clean exit."""
 
-    def __init__(self, paths: OutputPaths, header: dict[str, Any], smoothing=None) -> None:
+    def __init__(self, paths: OutputPaths, header: dict[str, Any], smoothing: Smoothing | None = None) -> None:
         from voodoo_cli.outputs.smoothing import PoseSmoother
 
         self.paths = paths
@@ -109,17 +112,17 @@ class LogOutputs:
         if getattr(result, "skin_off_tone", 0):  # of counts["skin"], the blobs not of the person's skin tone
             counts["skin_off_tone"] = int(result.skin_off_tone)
         record = frame_record(
-                t_ns=result.stamp_ns,
-                frame=index,
-                status=result.status,
-                icp_steps=result.icp_steps,
-                residual_m=result.residual_m,
-                inlier_ratio=result.inlier_ratio,
-                measurements=counts,
-                limb2fixed=result.limb2fixed,
-                shapes=result.shapes,
-                joints_xyz=result.joints_xyz,
-                skin_tone_crcb=getattr(result, "skin_tone_crcb", None),
+            t_ns=result.stamp_ns,
+            frame=index,
+            status=result.status,
+            icp_steps=result.icp_steps,
+            residual_m=result.residual_m,
+            inlier_ratio=result.inlier_ratio,
+            measurements=counts,
+            limb2fixed=result.limb2fixed,
+            shapes=result.shapes,
+            joints_xyz=result.joints_xyz,
+            skin_tone_crcb=getattr(result, "skin_tone_crcb", None),
         )
         for ready in self._smoother.push(record):
             self._poses.write(ready)

@@ -50,7 +50,8 @@ def _round(values: np.ndarray, digits: int = 6) -> list[float]:
 
 
 class PoseSmoother:
-    """Fixed-lag Gaussian smoothing of frame records (`outputs.poses.frame_record` dicts), in order.
+    """Fixed-lag smoothing of frame records (`outputs.poses.frame_record` dicts), in order: the local fit of
+    a polynomial of `degree` with Gaussian weights of `sigma_s` seconds, over `reach_sigmas` sigma.
 
     `push(record)` returns the records that are ready to be written (smoothed where they were tracked),
     `flush()` the rest; together they return every record pushed, once, in the order pushed. With
