@@ -29,6 +29,7 @@ __all__ = [
     "frame_record",
     "make_header",
     "read_pose_sequence",
+    "rounded",
 ]
 
 FORMAT = "voodoo-pose-sequence"
@@ -55,7 +56,8 @@ HANIM_LOA1_JOINTS = (
 )
 
 
-def _round(values: Any, digits: int = 6) -> list[float]:
+def rounded(values: Any, digits: int = 6) -> list[float]:
+    """The values as a flat list of floats rounded to `digits` (metres: micrometres), as the file holds them."""
     return [round(float(v), digits) for v in np.asarray(values, dtype=float).ravel()]
 
 
@@ -111,10 +113,10 @@ def frame_record(
             q_wxyz = -q_wxyz
         bottom, top, length = shapes[name]
         limbs[name] = {
-            "position_m": _round(np.asarray(T)[:3, 3]),
-            "orientation_wxyz": _round(q_wxyz, 7),
-            "bottom_radii_m": _round(bottom),
-            "top_radii_m": _round(top),
+            "position_m": rounded(np.asarray(T)[:3, 3]),
+            "orientation_wxyz": rounded(q_wxyz, 7),
+            "bottom_radii_m": rounded(bottom),
+            "top_radii_m": rounded(top),
             "length_m": round(float(length), 6),
         }
     record = {
@@ -128,7 +130,7 @@ def frame_record(
         else round(float(inlier_ratio), 4),
         "measurements": {k: int(v) for k, v in measurements.items()},
         "limbs": limbs,
-        "joints": {k: _round(v) for k, v in joints_xyz.items()},
+        "joints": {k: rounded(v) for k, v in joints_xyz.items()},
     }
     if skin_tone_crcb is not None:
         record["skin_tone_crcb"] = [round(float(v), 2) for v in skin_tone_crcb]

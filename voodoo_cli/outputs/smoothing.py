@@ -25,6 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from voodoo_cli.outputs.poses import rounded
+
 __all__ = ["PoseSmoother", "local_fit_weights"]
 
 _TRACKED = ("tracking", "reinitialised")
@@ -45,8 +47,8 @@ def local_fit_weights(dt_sigmas: np.ndarray, degree: int) -> np.ndarray:
     return np.linalg.solve(A.T @ (g[:, None] * A), A.T * g)[0]
 
 
-def _round(values: np.ndarray, digits: int = 6) -> list[float]:
-    return [round(float(v), digits) for v in np.asarray(values, dtype=float).ravel()]
+def _seconds(record: dict[str, Any]) -> float:
+    return int(record["t_ns"]) * 1e-9
 
 
 class PoseSmoother:
@@ -85,7 +87,7 @@ class PoseSmoother:
         return self._take()
 
     def _gap_s(self, record: dict[str, Any]) -> float:
-        return (int(record["t_ns"]) - int(self._run[-1]["t_ns"])) * 1e-9
+        return _seconds(record) - _seconds(self._run[-1])
 
     def _take(self) -> list[dict[str, Any]]:
         out = list(self._out)
@@ -94,8 +96,8 @@ class PoseSmoother:
 
     def _emit_ready(self) -> None:
         """Smooth and queue every record whose later neighbours within the reach have all arrived."""
-        newest_s = int(self._run[-1]["t_ns"]) * 1e-9
-        while self._next < len(self._run) and int(self._run[self._next]["t_ns"]) * 1e-9 + self.reach_s <= newest_s:
+        newest_s = _seconds(self._run[-1])
+        while self._next < len(self._run) and _seconds(self._run[self._next]) + self.reach_s <= newest_s:
             self._out.append(self._smoothed(self._next))
             self._next += 1
         self._drop_old()
@@ -108,25 +110,24 @@ class PoseSmoother:
 
     def _drop_old(self) -> None:
         """Forget the written records no pending one can reach any more."""
-        if self._next >= len(self._run):
-            oldest_needed_s = int(self._run[-1]["t_ns"]) * 1e-9 - self.reach_s
-        else:
-            oldest_needed_s = int(self._run[self._next]["t_ns"]) * 1e-9 - self.reach_s
+        # the oldest record still to be written (or the newest, when all are)
+        oldest_needed_s = _seconds(self._run[min(self._next, len(self._run) - 1)]) - self.reach_s
         k = 0
-        while k < self._next and int(self._run[k]["t_ns"]) * 1e-9 < oldest_needed_s:
+        while k < self._next and _seconds(self._run[k]) < oldest_needed_s:
             k += 1
         if k:
             del self._run[:k]
             self._next -= k
 
     def _smoothed(self, i: int) -> dict[str, Any]:
-        """Record `i` of the run as the weighted mean of the run's records within the reach (a new dict)."""
+        """Record `i` of the run as the local fit (`local_fit_weights`) of the run's records within the reach
+        (a new dict)."""
         centre = self._run[i]
-        t_i = int(centre["t_ns"]) * 1e-9
-        near = [r for r in self._run if abs(int(r["t_ns"]) * 1e-9 - t_i) <= self.reach_s]
+        t_i = _seconds(centre)
+        near = [r for r in self._run if abs(_seconds(r) - t_i) <= self.reach_s]
         if len(near) < 2:
             return centre
-        dt = np.array([int(r["t_ns"]) * 1e-9 - t_i for r in near])
+        dt = np.array([_seconds(r) - t_i for r in near])
         w = local_fit_weights(dt / self.sigma_s, self.degree)
         out = dict(centre)
         limbs = {}
@@ -144,12 +145,12 @@ class PoseSmoother:
             qm /= np.linalg.norm(qm)
             if qm[0] < 0:  # the writer's hemisphere (w >= 0)
                 qm = -qm
-            limbs[name] = {**limb, "position_m": _round(w @ p), "orientation_wxyz": _round(qm, 7)}
+            limbs[name] = {**limb, "position_m": rounded(w @ p), "orientation_wxyz": rounded(qm, 7)}
         out["limbs"] = limbs
         joints = {}
         for name, xyz in centre["joints"].items():
             if all(name in r["joints"] for r in near):
-                joints[name] = _round(w @ np.array([r["joints"][name] for r in near]))
+                joints[name] = rounded(w @ np.array([r["joints"][name] for r in near]))
             else:
                 joints[name] = xyz
         out["joints"] = joints
