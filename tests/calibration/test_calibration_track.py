@@ -104,3 +104,22 @@ def test_too_short_a_window_tracks_with_the_body_models_sizes(small_person, tmp_
     header = read_pose_sequence(report.poses_path).header
     assert header["calibration"]["status"] == "failed" and "at least 3" in header["calibration"]["reason"]
     assert header["body_model"]["name"] == "default-human"
+
+
+def test_a_calibration_that_keeps_the_height_scaled_body_tracks_as_without_it(small_person, tmp_path):
+    """No fitted round (iterations 0, no proportion search): status kept_height_scaled, and the log is
+    tracked with the run's own settings, the tracker's girth reading and proportion trials on, so its
+    frames are those of the track without --calibrate (until 2026-12-22 both were off there: the matrix's
+    walk-B went 51.8 -> 55.3 mm with --calibrate)."""
+    log, plain, _ = small_person
+    options = TrackOptions(calibrate=True,
+                           overrides=(("calibration.iterations", "0"), ("calibration.proportions", "[]")))
+    report = track_log(log, tmp_path, options)
+    assert report.status == "tracked"
+    assert any("tracking as without --calibrate" in w for w in report.warnings), report.warnings
+    kept, own = read_pose_sequence(report.poses_path), read_pose_sequence(plain)
+    assert kept.header["calibration"]["status"] == "kept_height_scaled"
+    assert kept.header["tracker_settings"] == own.header["tracker_settings"]
+    assert kept.header["tracker_settings"]["girth"]["frames"] > 0
+    assert kept.header["tracker_settings"]["proportions"]["trials"] > 0
+    assert [f.record["joints"] for f in kept.frames] == [f.record["joints"] for f in own.frames]

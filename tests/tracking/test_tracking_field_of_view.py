@@ -6,9 +6,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from tracking_synth import facing_camera, pose_body, surface_points
+from tracking_synth import CAMERA_XYZ, SAME_SIZE, facing_camera, measurements, pose_body, render, surface_points
 
 from voodoo_cli.model import load_body_model
+from voodoo_cli.tracking import Tracker, load_settings
 from voodoo_cli.tracking.fit_quality import FieldOfView, ViewGrid, fit_score, surface_samples
 from voodoo_cli.tracking.init import horizontal_basis
 
@@ -91,3 +92,50 @@ def test_the_field_is_seen_from_the_sensors_height():
     seen_from_sensor = FieldOfView.of_points(pts, BASIS, sensor)
     assert not seen_from_sensor.inside(shin, BASIS)[0] and seen_from_sensor.inside(chest, BASIS)[0]
     assert FieldOfView.of_points(pts, BASIS).inside(shin, BASIS)[0]  # the floor origin's mistake
+
+
+def _in_frustum(points_xyz: np.ndarray, width: int = 176, height: int = 144, fov_deg: float = 50.0) -> np.ndarray:
+    """(N,) bool: points (N, 3) fixed frame inside the synthetic camera's image (tracking_synth.render)."""
+    rel = points_xyz - CAMERA_XYZ
+    f = 0.5 * width / np.tan(np.radians(fov_deg) / 2)
+    depth = np.maximum(rel[:, 0], 1e-9)
+    u, v = width / 2 - f * rel[:, 1] / depth, height / 2 - f * rel[:, 2] / depth
+    return (rel[:, 0] > 0.1) & (u >= 0) & (u < width) & (v >= 0) & (v < height)
+
+
+def _close_scene(human, truth) -> np.ndarray:
+    """(N, 3) the person rendered with the floor and a wall 4.5 m away, all cut to the camera's image."""
+    gx, gy = np.meshgrid(np.arange(0.3, 4.5, 0.04), np.arange(-2.5, 2.5, 0.04))
+    floor = np.column_stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)])
+    wy, wz = np.meshgrid(np.arange(-2.5, 2.5, 0.03), np.arange(0.0, 3.0, 0.03))
+    wall = np.column_stack([np.full(wy.size, 4.5), wy.ravel(), wz.ravel()])
+    room = np.concatenate([floor, wall])
+    person = render(human, truth, noise_m=0.005, rng=np.random.default_rng(3))
+    return np.concatenate([person, room[_in_frustum(room)]])
+
+
+def test_a_track_goes_on_with_less_of_the_person_in_view_than_a_start_needs():
+    """A person 1.2 m from the camera and 0.5 m to its side: the head, the legs and one side are outside
+    the view, 34-42 % of the model's sensor-facing surface is inside (`FitScore.in_view`). A track that
+    holds them goes on (`loss.min_in_view` 0.3; at 0.5 it is lost in its first frame), while a start on
+    that view is refused (`init.min_in_view` 0.5), as a start on a sliver of a person stepping in is."""
+    human = load_body_model()
+    truth = pose_body(human, facing_camera(1.2, 0.5))
+    frame = measurements(_close_scene(human, truth))
+    shipped = load_settings(overrides=SAME_SIZE)
+    assert (shipped.loss.min_in_view, shipped.init.min_in_view) == (0.3, 0.5)
+
+    def statuses(overrides, init):
+        tracker = Tracker(human, load_settings(overrides={**SAME_SIZE, **overrides}))
+        out, in_view = [], []
+        for k in range(6):
+            out.append(tracker.track(k * 66_000_000, frame, init=init if k == 0 else None).status)
+            in_view.append(np.nan if tracker.last_fit is None else tracker.last_fit.in_view)
+        return out, np.array(in_view)
+
+    kept, in_view = statuses({}, truth)
+    assert kept == ["tracking"] * 6
+    assert np.all((in_view > 0.3) & (in_view < 0.5)), in_view
+    assert statuses({"loss.min_in_view": 0.5}, truth)[0] == ["lost"] * 6
+    assert statuses({}, None)[0][0] == "lost"  # no start on this view
+    assert statuses({"init.min_in_view": 0.3}, None)[0][0] == "tracking"

@@ -530,8 +530,10 @@ def calibrate(
     warnings: tuple[str, ...] = ()
     if chosen == 0:
         warnings = ("--calibrate: the fitted sizes did not track the calibration window better than the "
-                    "height-scaled body model; tracking with that",)  # fmt: skip
-    return CalibrationResult(final, fixed_settings if chosen > 0 else tracker_settings, report, chosen > 0, warnings)
+                    "height-scaled body model; tracking as without --calibrate",)  # fmt: skip
+    # nothing calibrated: the log is tracked as without --calibrate, the tracker's own girth reading and
+    # proportion trials on (as when the calibration fails; off, walk-B of the matrix: 51.8 -> 55.3 mm)
+    return CalibrationResult(final, fixed_settings if chosen > 0 else run_settings, report, chosen > 0, warnings)
 
 
 def _finite(v: float) -> float | None:

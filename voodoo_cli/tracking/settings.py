@@ -154,6 +154,9 @@ class Init:
     # (mean, standard deviation) m of adult statures: the height of a person whose head the view cut off is
     # the expected stature of one at least as tall as what is seen (None: what is seen)
     stature_prior_m: tuple[float, float] | None = (1.72, 0.09)
+    # a start needs this share of the model's sensor-facing surface inside the depth view, more than a
+    # track needs to go on (`Loss.min_in_view`): a start on a sliver of the person fits it badly (None: the same)
+    min_in_view: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "bow_hypotheses_deg", tuple(float(v) for v in self.bow_hypotheses_deg))

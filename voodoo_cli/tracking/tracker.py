@@ -612,8 +612,9 @@ class Tracker:
             poses, score = self._arm_postures(poses, score, points, weights, measurements, cluster, view,
                                               0.0 if whole else _POSTURE_MARGIN)  # fmt: skip
         self.init_score = score
+        start_in_view = s.loss.min_in_view if s.init.min_in_view is None else s.init.min_in_view
         if (score.total_m > s.init.max_score_m or score.support < s.loss.min_support
-                or score.in_view < s.loss.min_in_view):
+                or score.in_view < start_in_view):
             return None
         self._provisional = person.at_view_edge
         self._provisional_scale = person.at_view_edge and rescale
