@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from tracking_synth import CAMERA_XYZ, SAME_SIZE, facing_camera, measurements, pose_body, render, surface_points
+from tracking_synth import SAME_SIZE, facing_camera, in_image, measurements, pose_body, render, surface_points
 
 from voodoo_cli.model import load_body_model
 from voodoo_cli.tracking import Tracker, load_settings
@@ -94,15 +94,6 @@ def test_the_field_is_seen_from_the_sensors_height():
     assert FieldOfView.of_points(pts, BASIS).inside(shin, BASIS)[0]  # the floor origin's mistake
 
 
-def _in_frustum(points_xyz: np.ndarray, width: int = 176, height: int = 144, fov_deg: float = 50.0) -> np.ndarray:
-    """(N,) bool: points (N, 3) fixed frame inside the synthetic camera's image (tracking_synth.render)."""
-    rel = points_xyz - CAMERA_XYZ
-    f = 0.5 * width / np.tan(np.radians(fov_deg) / 2)
-    depth = np.maximum(rel[:, 0], 1e-9)
-    u, v = width / 2 - f * rel[:, 1] / depth, height / 2 - f * rel[:, 2] / depth
-    return (rel[:, 0] > 0.1) & (u >= 0) & (u < width) & (v >= 0) & (v < height)
-
-
 def _close_scene(human, truth) -> np.ndarray:
     """(N, 3) the person rendered with the floor and a wall 4.5 m away, all cut to the camera's image."""
     gx, gy = np.meshgrid(np.arange(0.3, 4.5, 0.04), np.arange(-2.5, 2.5, 0.04))
@@ -111,7 +102,7 @@ def _close_scene(human, truth) -> np.ndarray:
     wall = np.column_stack([np.full(wy.size, 4.5), wy.ravel(), wz.ravel()])
     room = np.concatenate([floor, wall])
     person = render(human, truth, noise_m=0.005, rng=np.random.default_rng(3))
-    return np.concatenate([person, room[_in_frustum(room)]])
+    return np.concatenate([person, room[in_image(room)]])
 
 
 def test_a_track_goes_on_with_less_of_the_person_in_view_than_a_start_needs():

@@ -87,12 +87,7 @@ def render(
 ) -> np.ndarray:
     """(N, 3) fixed-frame points a depth camera at `camera_xyz` looking along +x sees of the body."""
     pts = surface_points(body, limb2fixed, density=4)
-    rel = pts - camera_xyz
-    depth = rel[:, 0]
-    f = 0.5 * width / np.tan(np.radians(fov_deg) / 2)
-    u = np.floor(width / 2 - f * rel[:, 1] / depth).astype(int)
-    v = np.floor(height / 2 - f * rel[:, 2] / depth).astype(int)
-    ok = (depth > 0.1) & (u >= 0) & (u < width) & (v >= 0) & (v < height)
+    depth, u, v, ok = _pixels(pts, width, height, fov_deg, camera_xyz)
     pix = (v * width + u)[ok]
     d = depth[ok]
     order = np.lexsort((d, pix))
@@ -104,6 +99,25 @@ def render(
         ray /= np.linalg.norm(ray, axis=1, keepdims=True)
         seen = seen + ray * rng.normal(0.0, noise_m, (len(seen), 1))  # ToF noise is along the ray
     return seen
+
+
+def _pixels(points_xyz: np.ndarray, width: int, height: int, fov_deg: float,
+            camera_xyz: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """Depth (N,), pixel column and row (N,) int and (N,) bool inside the image of points (N, 3) fixed frame."""
+    rel = points_xyz - camera_xyz
+    depth = rel[:, 0]
+    f = 0.5 * width / np.tan(np.radians(fov_deg) / 2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = np.floor(width / 2 - f * rel[:, 1] / depth)
+        v = np.floor(height / 2 - f * rel[:, 2] / depth)
+    ok = (depth > 0.1) & (u >= 0) & (u < width) & (v >= 0) & (v < height)
+    return depth, np.where(ok, u, -1).astype(int), np.where(ok, v, -1).astype(int), ok
+
+
+def in_image(points_xyz: np.ndarray, width: int = 176, height: int = 144, fov_deg: float = 50.0,
+             camera_xyz: np.ndarray = CAMERA_XYZ) -> np.ndarray:  # fmt: skip
+    """(N,) bool: points (N, 3) fixed frame that `render`'s camera has in its image (scenery cut to its view)."""
+    return _pixels(points_xyz, width, height, fov_deg, camera_xyz)[3]
 
 
 def measurements(points_xyz: np.ndarray, **extra) -> Measurements:

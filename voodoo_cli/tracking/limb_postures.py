@@ -110,17 +110,24 @@ def pose_arm(body: BodyModel, limb2fixed: np.ndarray, side: str, posture: str) -
     return pose_chain(body, limb2fixed, "arm", side, posture)
 
 
+def _posture_directions(body: BodyModel, limb2fixed: np.ndarray, kind: str, side: str,
+                        posture: str) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """The upper and lower limb's unit directions (3,) fixed frame of `posture` (`CHAIN_POSTURES[kind]`) on
+    `side`, in the frame of the root limb's body at `limb2fixed` (L, 4, 4; its rest pose undone)."""
+    rest = body.rest_limb2body()
+    Rb = (limb2fixed[body.limb_names.index(body.root)] @ np.linalg.inv(rest[body.root]))[:3, :3]
+    u, f = (d.copy() for d in CHAIN_POSTURES[kind][posture])
+    if side == "r":
+        u[1], f[1] = -u[1], -f[1]
+    return Rb @ u, Rb @ f
+
+
 def pose_chain(body: BodyModel, limb2fixed: np.ndarray, kind: str, side: str, posture: str) -> np.ndarray:
     """(L, 4, 4) `limb2fixed` with one side's `kind` chain ("arm", "leg"; and anything hanging from it)
     moved to `posture` (`CHAIN_POSTURES[kind]`) about its shoulder or hip, in the frame of the root limb's
     body (its rest pose undone)."""
-    rest = body.rest_limb2body()
-    body2fixed = limb2fixed[body.limb_names.index(body.root)] @ np.linalg.inv(rest[body.root])
-    Rb = body2fixed[:3, :3]
-    u, f = (d.copy() for d in CHAIN_POSTURES[kind][posture])
-    if side == "r":
-        u[1], f[1] = -u[1], -f[1]
-    return pose_chain_along(body, limb2fixed, kind, side, Rb @ u, Rb @ f)
+    u, f = _posture_directions(body, limb2fixed, kind, side, posture)
+    return pose_chain_along(body, limb2fixed, kind, side, u, f)
 
 
 def pose_chain_bend_kept(body: BodyModel, limb2fixed: np.ndarray, kind: str, side: str, posture: str,
@@ -136,12 +143,7 @@ def pose_chain_bend_kept(body: BodyModel, limb2fixed: np.ndarray, kind: str, sid
     u0, f0 = limb2fixed[up_i, :3, 2], limb2fixed[low_i, :3, 2]
     if float(np.arccos(np.clip(u0 @ f0, -1.0, 1.0))) < min_bend_rad:
         return None
-    rest = body.rest_limb2body()
-    Rb = (limb2fixed[body.limb_names.index(body.root)] @ np.linalg.inv(rest[body.root]))[:3, :3]
-    u = CHAIN_POSTURES[kind][posture][0].copy()
-    if side == "r":
-        u[1] = -u[1]
-    u = Rb @ u
+    u, _ = _posture_directions(body, limb2fixed, kind, side, posture)
     R0 = limb2fixed[up_i, :3, :3]  # its z is u0
     turn = _frame_along(u, None, R0) @ R0.T  # the least rotation taking u0 to u
     return pose_chain_along(body, limb2fixed, kind, side, u, turn @ f0)

@@ -236,8 +236,8 @@ class Girth:
 
 @dataclass(frozen=True)
 class Smoothing:
-    # Gaussian in time over each run of tracked frames, as the poses are written (`outputs/smoothing.py`;
-    # 0: off, the frames' own fits, as for a settings file from before)
+    # a local polynomial fit in time with Gaussian weights over each run of tracked frames, as the poses are
+    # written (`outputs/smoothing.py`; 0: off, the frames' own fits, as for a settings file from before)
     sigma_s: float = 0.0
     reach_sigmas: float = 3.0  # frames this many sigma away are not mixed in (the writer's lag)
     degree: int = 0  # of the polynomial in time fitted around each frame (0: the weighted mean)
