@@ -229,3 +229,61 @@ def test_files_and_command_line(tmp_path):
         capture_output=True, text=True, check=False,
     )  # fmt: skip
     assert bad.returncode == 3 and "none.jsonl" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def _turned(joints, yaw, about):
+    """The joints turned by `yaw` (rad) about the vertical line through `about` (the fixture's up is -y)."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    R = np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])  # about y
+    return {k: tuple(R @ (np.asarray(v) - about) + about) for k, v in joints.items()}
+
+
+def test_a_constant_offset_in_the_body_frame_is_found_as_the_person_turns(tmp_path):
+    """Every estimate 20 mm in front of, 10 mm right of and 15 mm above its true joint, in the turning
+    person's own frame: the offset is found exactly, and nothing is left once it is taken away."""
+    about = np.asarray(STANDING["humanoid_root"])
+    truth, estimate = [], []
+    for i in range(12):
+        yaw = np.deg2rad(15.0 * i)
+        frame = _turned(STANDING, yaw, about)
+        hips = np.subtract(frame["l_hip"], frame["r_hip"])
+        left = hips / np.linalg.norm(hips)
+        up = np.array([0.0, -1.0, 0.0])
+        forward = np.cross(left, up)
+        d = 0.020 * forward - 0.010 * left + 0.015 * up
+        truth.append(frame)
+        estimate.append({k: tuple(np.add(v, d)) for k, v in frame.items()})
+    poses = write_poses(tmp_path / "p.poses.jsonl", stamps(12), estimate)
+    report = evaluate(poses, write_truth_jsonl(tmp_path / "t.jsonl", truth_objects(stamps(12), truth)))
+    off = report.offsets
+    assert off.frame == "body" and off.axes == ("forward", "left", "up")
+    for name in JOINT_NAMES:
+        assert off.offset_mm[name] == pytest.approx((20.0, -10.0, 15.0), abs=0.01)
+        assert off.without_offset_mm[name] == pytest.approx(0.0, abs=0.01)
+    assert report.mean_error_mm == pytest.approx(np.sqrt(20**2 + 10**2 + 15**2), abs=0.01)
+    assert off.mean_without_offset_mm == pytest.approx(0.0, abs=0.01)
+    data = json.loads(report.to_json())["constant_offsets"]
+    assert data["frame"] == "body"
+    assert data["per_joint"]["l_elbow"]["offset_mm"] == pytest.approx([20, -10, 15], abs=0.01)
+    assert "without each joint's constant offset (body frame: forward, left, up): 0.0 mm" in report.to_text()
+
+
+def test_what_varies_is_left_once_the_offsets_are_taken_away(tmp_path):
+    """A seeded jitter on top of a constant shift: the error without the offsets is the jitter's alone,
+    below the error with them."""
+    rng = np.random.default_rng(11)
+    truth = moving(40, seed=3)
+    estimate = [{k: tuple(np.add(v, (0.03, 0.0, 0.0)) + rng.normal(0.0, 0.01, 3)) for k, v in f.items()} for f in truth]
+    report = evaluate(write_poses(tmp_path / "p.poses.jsonl", stamps(40), estimate),
+                      write_truth_jsonl(tmp_path / "t.jsonl", truth_objects(stamps(40), truth)))  # fmt: skip
+    jitter = np.linalg.norm(report.deltas_mm - report.deltas_mm.mean(axis=0), axis=2).mean()
+    assert report.offsets.mean_without_offset_mm == pytest.approx(jitter, rel=1e-6)
+    assert report.offsets.mean_without_offset_mm < 20.0 < report.mean_error_mm
+
+
+def test_without_the_hips_the_offsets_stay_in_the_poses_frame(tmp_path):
+    truth = [{k: v for k, v in f.items() if k not in ("l_hip", "r_hip")} for f in moving(6)]
+    poses = write_poses(tmp_path / "p.poses.jsonl", stamps(6), shifted(moving(6), (0.0, 0.018, 0.024)))
+    report = evaluate(poses, write_truth_jsonl(tmp_path / "t.jsonl", truth_objects(stamps(6), truth)))
+    assert report.offsets.frame == "base_link" and report.offsets.axes == ("x", "y", "z")
+    assert report.offsets.offset_mm["l_elbow"] == pytest.approx((0.0, 18.0, 24.0), abs=0.01)

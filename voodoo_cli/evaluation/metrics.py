@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from voodoo_cli.errors import ConfigError, InputError
+from voodoo_cli.evaluation.offsets import JointOffsets, body_rotations, constant_offsets, sequence_up
 from voodoo_cli.evaluation.truth import read_truth
 from voodoo_cli.ingest.types import TruthFrame
 from voodoo_cli.json_strict import finite
@@ -100,6 +101,7 @@ class EvalReport:
     errors_mm: np.ndarray
     deltas_mm: np.ndarray
     files: tuple[str, ...] = field(default=())
+    offsets: JointOffsets | None = None  # the constant part of each joint's error (offsets.py)
 
     @property
     def mean_error_mm(self) -> float:
@@ -119,6 +121,7 @@ class EvalReport:
                 "n": s.n,
             }
 
+        offsets = self.offsets
         return finite(
             {
                 "poses": self.poses_path,
@@ -139,6 +142,16 @@ class EvalReport:
                 "tracked_pct": self.tracked_pct,
                 "per_group": {k: stats(v) for k, v in self.per_group.items()},
                 "per_joint": {k: stats(v) for k, v in self.per_joint.items()},
+                "constant_offsets": None if offsets is None else {
+                    "frame": offsets.frame,
+                    "axes": list(offsets.axes),
+                    "mean_error_without_offsets_mm": offsets.mean_without_offset_mm,
+                    "per_joint": {
+                        k: {"offset_mm": list(offsets.offset_mm[k]),
+                            "mean_without_offset_mm": offsets.without_offset_mm[k]}
+                        for k in self.joints
+                    },
+                },
                 "worst_frames": [
                     {
                         "frame": w.frame,
@@ -169,11 +182,21 @@ class EvalReport:
             f"mean joint error {o.mean_mm:.1f} mm (median {o.median_mm:.1f}, max {o.max_mm:.1f}); "
             f"joints within 10 cm {o.within_10cm_pct:.2f} %; frames tracked {self.tracked_pct:.2f} %",
             "per group: " + ", ".join(f"{g} {s.mean_mm:.1f} mm" for g, s in self.per_group.items()),
-            "",
-            f"{'joint':<16} {'mean mm':>9} {'median':>9} {'max':>9} {'<10cm %':>8}",
         ]  # fmt: skip
+        off = self.offsets
+        if off is not None:
+            lines.append(f"without each joint's constant offset ({off.frame} frame: {', '.join(off.axes)}): "
+                         f"{off.mean_without_offset_mm:.1f} mm")  # fmt: skip
+        head = f"{'joint':<16} {'mean mm':>9} {'median':>9} {'max':>9} {'<10cm %':>8}"
+        if off is not None:
+            head += f"  {'offset mm (' + ', '.join(off.axes) + ')':>32} {'without':>8}"
+        lines += ["", head]
         for name, s in self.per_joint.items():
-            lines.append(f"{name:<16} {s.mean_mm:9.1f} {s.median_mm:9.1f} {s.max_mm:9.1f} {s.within_10cm_pct:8.2f}")
+            row = f"{name:<16} {s.mean_mm:9.1f} {s.median_mm:9.1f} {s.max_mm:9.1f} {s.within_10cm_pct:8.2f}"
+            if off is not None:
+                o = off.offset_mm[name]
+                row += f"  {f'{o[0]:.0f}, {o[1]:.0f}, {o[2]:.0f}':>32} {off.without_offset_mm[name]:8.1f}"
+            lines.append(row)
         if self.worst_frames:
             lines += ["", "worst frames: " + "; ".join(
                 f"{w.frame} ({w.mean_error_mm:.1f} mm, {w.worst_joint} {w.worst_error_mm:.1f} mm)"
@@ -292,6 +315,12 @@ def evaluate_sequences(
                 true_xyz[row, j] = joints_xyz[name]
     deltas_mm = (estimate - true_xyz) * 1e3
     errors_mm = np.linalg.norm(deltas_mm, axis=2)
+    l_hip, r_hip, skull, l_shoulder, r_shoulder = (
+        np.array([truth[t].joints_xyz.get(name, (np.nan,) * 3) for t in match[matched]], float).reshape(-1, 3)
+        for name in ("l_hip", "r_hip", "skullbase", "l_shoulder", "r_shoulder")
+    )
+    up = sequence_up(l_hip, r_hip, skull, 0.5 * (l_shoulder + r_shoulder))
+    rotations = body_rotations(l_hip, r_hip, up)
 
     groups = np.array([joint_group(n) for n in names])
     per_group = {g: _stats(errors_mm[:, groups == g]) for g in JOINT_GROUPS if np.any(groups == g)}
@@ -338,6 +367,7 @@ def evaluate_sequences(
         frame_status=tuple(statuses[i] for i in matched),
         errors_mm=errors_mm,
         deltas_mm=deltas_mm,
+        offsets=constant_offsets(deltas_mm, tuple(names), rotations, poses.frame_id),
     )
 
 
