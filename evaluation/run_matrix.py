@@ -547,6 +547,10 @@ def _overall_lines(runs: list[RunSpec], results: dict[tuple, dict]) -> list[str]
     worst = max(evs, key=lambda e: e["mean_error_mm"])
     n_all = sum(_n(e) for e in alls)
     mean_all = sum(e["mean_error_mm"] * _n(e) for e in alls) / n_all
+    # each log's per-joint constant offset taken away (`voodoo eval`, docs/eval.md "Constant offsets")
+    offsets = [e.get("constant_offsets") for e in alls]
+    steady = (sum(o["mean_error_without_offsets_mm"] * _n(e) for o, e in zip(offsets, alls)) / n_all
+              if all(o and o.get("mean_error_without_offsets_mm") is not None for o in offsets) else None)
     out_frames = sum(e["out_of_view_frames"] for e in evs)
     out_lost = sum((e["out_of_view_lost_pct"] or 0.0) * e["out_of_view_frames"] / 100.0 for e in evs)
     return [
@@ -563,6 +567,7 @@ def _overall_lines(runs: list[RunSpec], results: dict[tuple, dict]) -> list[str]
         "",
         f"Worst log: {Path(worst['poses']).parent.parent.name} ({worst['mean_error_mm']:.1f} mm mean). "
         f"Over every frame of these runs, in view or not: {mean_all:.1f} mm mean"
+        + ("" if steady is None else f" ({steady:.1f} mm without each log's constant offset per joint)")
         + (f"; {out_frames} frames out of view, {100.0 * out_lost / out_frames:.1f} % of them reported lost."
            if out_frames else "."),
     ]

@@ -133,3 +133,18 @@ def test_laser_table_covers_the_matrix_and_pools_the_leg_errors(matrix):
     pooled_with = (70.0 * 30 + 55.0 * 10 * others) / (30 + 10 * others)
     assert f"{mean_without:.1f} mm without, {mean_with:.1f} mm with" in lines[2]
     assert f"{pooled_without:.1f} -> {pooled_with:.1f} mm" in lines[2]
+
+
+def test_the_overall_figures_pool_the_error_without_constant_offsets(matrix):
+    plan = matrix.build_plan(quick=True, sensors=None, calibrate=False, with_bvh=True)
+    runs = plan.accuracy[:2]
+    results = {}
+    for run, mean, n, steady in zip(runs, (30.0, 40.0), (10, 30), (20.0, 25.0)):
+        ev = {**_fake_eval(mean, n=n), "constant_offsets": {"mean_error_without_offsets_mm": steady}}
+        in_view = {**_fake_eval(mean, n=n), "all_frames": 10, "out_of_view_frames": 0, "out_of_view_lost_pct": None}
+        results[run.key] = {"eval": ev, "in_view": in_view}
+    text = "\n".join(matrix._overall_lines(runs, results))
+    # weighted by joint estimates: (20 x 40 + 25 x 120) / 160
+    assert "in view or not: 37.5 mm mean (23.8 mm without each log's constant offset per joint)." in text
+    del results[runs[1].key]["eval"]["constant_offsets"]  # an eval from before the offsets: no figure
+    assert "without each log's constant offset" not in "\n".join(matrix._overall_lines(runs, results))
