@@ -184,11 +184,10 @@ class EvalReport:
             "per group: " + ", ".join(f"{g} {s.mean_mm:.1f} mm" for g, s in self.per_group.items()),
         ]  # fmt: skip
         off = self.offsets
+        head = f"{'joint':<16} {'mean mm':>9} {'median':>9} {'max':>9} {'<10cm %':>8}"
         if off is not None:
             lines.append(f"without each joint's constant offset ({off.frame} frame: {', '.join(off.axes)}): "
                          f"{off.mean_without_offset_mm:.1f} mm")  # fmt: skip
-        head = f"{'joint':<16} {'mean mm':>9} {'median':>9} {'max':>9} {'<10cm %':>8}"
-        if off is not None:
             head += f"  {'offset mm (' + ', '.join(off.axes) + ')':>32} {'without':>8}"
         lines += ["", head]
         for name, s in self.per_joint.items():
@@ -263,6 +262,17 @@ def _choose_joints(
     return list(dict.fromkeys(joints))
 
 
+def _truth_xyz(truth: list[TruthFrame], rows: np.ndarray, names: list[str]) -> np.ndarray:
+    """(M, J, 3) the true positions of `names` in the truth frames `rows` (M,), NaN where a frame lacks one."""
+    out = np.full((len(rows), len(names), 3), np.nan)
+    for row, t_index in enumerate(rows):
+        joints_xyz = truth[t_index].joints_xyz
+        for j, name in enumerate(names):
+            if name in joints_xyz:
+                out[row, j] = joints_xyz[name]
+    return out
+
+
 def check_truth_frame(truth: list[TruthFrame], poses: PoseSequence, truth_path: str | os.PathLike[str]) -> str:
     """The frame_id the truth names ("" when none does); `InputError` naming `truth_path` unless every truth
     frame that names one names the poses'."""
@@ -307,19 +317,12 @@ def evaluate_sequences(
             path=truth_path,
         )
     estimate = poses.joint_array(names)[matched]  # (M, J, 3)
-    true_xyz = np.full_like(estimate, np.nan)
-    for row, t_index in enumerate(match[matched]):
-        joints_xyz = truth[t_index].joints_xyz
-        for j, name in enumerate(names):
-            if name in joints_xyz:
-                true_xyz[row, j] = joints_xyz[name]
-    deltas_mm = (estimate - true_xyz) * 1e3
+    deltas_mm = (estimate - _truth_xyz(truth, match[matched], names)) * 1e3
     errors_mm = np.linalg.norm(deltas_mm, axis=2)
-    l_hip, r_hip, skull, l_shoulder, r_shoulder = (
-        np.array([truth[t].joints_xyz.get(name, (np.nan,) * 3) for t in match[matched]], float).reshape(-1, 3)
-        for name in ("l_hip", "r_hip", "skullbase", "l_shoulder", "r_shoulder")
-    )
-    up = sequence_up(l_hip, r_hip, skull, 0.5 * (l_shoulder + r_shoulder))
+    # the person's own frame for the constant offsets, from joints the evaluation may not include
+    body = _truth_xyz(truth, match[matched], ["l_hip", "r_hip", "skullbase", "l_shoulder", "r_shoulder"])
+    l_hip, r_hip, skull = body[:, 0], body[:, 1], body[:, 2]
+    up = sequence_up(l_hip, r_hip, skull, 0.5 * (body[:, 3] + body[:, 4]))
     rotations = body_rotations(l_hip, r_hip, up)
 
     groups = np.array([joint_group(n) for n in names])

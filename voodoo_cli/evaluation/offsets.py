@@ -3,8 +3,7 @@
 A joint that is off by the same amount in every frame says that the model's proportions, or the ground
 truth's idea of where that joint lies (a motion-capture skeleton's shoulder is not the model's), differ
 from the person's; the rest of its error comes and goes with the tracking. Both are reported: the offset
-per joint and the error left once it is taken away. On the issue-4 matrix the offsets explain 7.2 of the
-44.4 mm pooled over every frame (docs/eval.md "Constant offsets").
+per joint and the error left once it is taken away (docs/eval.md "Constant offsets").
 
 The offset is taken in the truth's body frame at each frame, so that a person who turns keeps one offset:
 "up" is the sequence's mean direction from the true hips' middle to the true skull base (else the
