@@ -3,7 +3,7 @@
     python benchmarks/bench_track.py                      # sample_logs/*.mcap
     python benchmarks/bench_track.py my.mcap --repeat 3   # other logs; best of 3 runs
 
-Every log is tracked eleven times in the same process: the baseline (ToF only, `--sensors tof`), all
+Every log is tracked twelve times in the same process: the baseline (ToF only, `--sensors tof`), all
 sensors at the paper's at most 6 ICP steps a frame (`--set tracker.icp.max_steps=6`; the default is 20),
 all sensors without the limb search (`--set tracker.search.min_unexplained=0`), all sensors without the
 proportion trials of the first seconds (`--set tracker.proportions.trials=0`; 20 frames fitted twice with
@@ -12,7 +12,8 @@ all sensors without the laser's leg sections (`--set tracker.laser_legs.weight=0
 the girth reading of the first seconds (`--set tracker.girth.frames=0`), all sensors with the elbows free
 (`--body` the shipped human without its elbows' `bend_back_max_rad`), all sensors with the limb search
 started from its postures only (`--set tracker.search.keep_bend=[]`), all sensors with the poses written
-as fitted (`--set tracker.smoothing.sigma_s=0`) and all sensors (the default). The
+as fitted (`--set tracker.smoothing.sigma_s=0`), all sensors with the recorded depth ranges (`--set
+sensors.depth.range_median.enabled=false`) and all sensors (the default). The
 figures are ratios against the baseline of the same run, so they compare across machines; absolute
 frames per second are printed too. Per-stage figures are medians over the frames of
 the timing CSV the run wrote (milliseconds per frame), and per ICP step from the steps CSV. The limb
@@ -41,6 +42,7 @@ VARIANTS = {
     "all, elbows free": {"body": "elbows free"},  # written into the run's temporary folder (`_free_elbows`)
     "all, postures only": {"overrides": (("tracker.search.keep_bend", "[]"),)},
     "all, no smoothing": {"overrides": (("tracker.smoothing.sigma_s", "0"),)},
+    "all, no range median": {"overrides": (("sensors.depth.range_median.enabled", "false"),)},
     "all sensors": {},
 }
 _SEARCHED_S = 0.005  # a frame whose limb search took longer fitted postures (the check alone: under 1 ms)

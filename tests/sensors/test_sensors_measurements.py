@@ -112,6 +112,25 @@ def test_flying_pixel_filter_setting(settings):
     assert build_measurements(frame(depth=unorganized), settings, frozenset({"tof"})).counts["tof"] == 144 * 176
 
 
+def test_range_median_setting(settings):
+    depth = organized_depth(noise_m=0.02, seed=7)
+    f = frame(depth=depth)
+    o = depth.sensor2fixed[:3, 3]
+    on = build_measurements(f, settings, frozenset({"tof"}))
+    off = build_measurements(f, load_sensor_settings(overrides={"depth.range_median.enabled": False}),
+                             frozenset({"tof"}))
+    assert on.counts["tof"] == off.counts["tof"] == 144 * 176  # it moves points, it drops none
+    # off: the recorded points; on: the same rays at other ranges
+    np.testing.assert_array_equal(off.points_xyz, depth.points_fixed_xyz)
+    r_on, r_off = np.linalg.norm(on.points_xyz - o, axis=1), np.linalg.norm(off.points_xyz - o, axis=1)
+    assert np.mean(np.abs(r_on - r_off)) > 0.005
+    np.testing.assert_allclose((on.points_xyz - o) / r_on[:, None], (off.points_xyz - o) / r_off[:, None], atol=1e-12)
+    # an unorganized cloud has no image windows: its points stay as recorded
+    unorganized = dataclasses.replace(depth, pixel_uv=None, image_shape=None)
+    np.testing.assert_array_equal(
+        build_measurements(frame(depth=unorganized), settings, frozenset({"tof"})).points_xyz, depth.points_fixed_xyz)
+
+
 def test_empty_frame(settings):
     depth = dataclasses.replace(organized_depth(), points_fixed_xyz=np.zeros((0, 3)),
                                 pixel_uv=np.zeros((0, 2), np.int32))

@@ -1,10 +1,11 @@
-"""Depth points: ToF or stereo, the flying-pixel filter and the optional range weighting.
+"""Depth points: ToF or stereo, the flying-pixel filter, the range median and the optional range weighting.
 
 Ingest has already dropped invalid points and moved the rest into the fixed frame; what is left here
 is the sensor model (paper section 6): which weight a point gets, and removing the "flying pixels"
 that ToF cameras (mixed pixels at depth discontinuities) and stereo (smeared disparities at object
 borders) produce between a person and the background. Those points float in the air beside a limb
-and pull it off its surface, so they are removed before the tracker sees them.
+and pull it off its surface, so they are removed before the tracker sees them. What remains is noisy
+along each pixel's viewing ray; a median over each pixel's image neighbours takes most of it out.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from voodoo_cli.sensors.settings import DepthSettings, FlyingPixelSettings, Rang
 __all__ = [
     "depth_kind",
     "flying_pixel_mask",
+    "median_range_points",
     "projected_depth_image",
     "range_weight_factors",
     "registered_depth_image",
@@ -107,6 +109,76 @@ def flying_pixel_mask(
         return keep_grid[v, u]
     keep[inside] = keep_grid[v, u]
     return keep
+
+
+def median_range_points(
+    points_fixed_xyz: np.ndarray,
+    pixel_uv: np.ndarray,
+    image_shape: tuple[int, int],
+    sensor_origin_xyz: np.ndarray,
+    kernel_px: int = 3,
+) -> np.ndarray:
+    """(N, 3) metres: each point moved along its viewing ray to the median range of the points in its
+    `kernel_px` x `kernel_px` image window (3 or 5; itself included; pixels without a point do not count).
+
+    `points_fixed_xyz` (N, 3) metres, `pixel_uv` (N, 2) int column/row in an organized source of
+    `image_shape` (height, width), `sensor_origin_xyz` (3,) the sensor centre in the same frame. An
+    even count takes the mean of the two middle ranges; points outside the image stay as they are.
+
+    Why: ToF and stereo noise lies along the ray (the simulator's SwissRanger model: sigma 3.5 cm at
+    4 m), and an ICP fit's orthogonal distances against it are biased. A slanted surface comes out
+    turned toward the line of sight (a person at 4 m by 17 degrees in the simulator; 1 degree without
+    sensor noise). The median of 9 ranges has about 0.4 times the noise of one. Unlike a mean it
+    keeps a depth edge where it is: a pixel takes the range of the side most of its window lies on,
+    so a limb in front of the torso keeps its own range up to its border.
+    """
+    import cv2
+
+    if kernel_px not in (3, 5):
+        raise ValueError(f"kernel_px must be 3 or 5, got {kernel_px}")
+    xyz = np.asarray(points_fixed_xyz, dtype=np.float64)
+    if xyz.shape[0] == 0:
+        return xyz.copy()
+    height, width = image_shape
+    u = pixel_uv[:, 0].astype(np.intp)
+    v = pixel_uv[:, 1].astype(np.intp)
+    inside = (u >= 0) & (u < width) & (v >= 0) & (v < height)
+    all_inside = bool(inside.all())
+    if not all_inside:  # ingest should never do this; such points stay as they are
+        u, v = u[inside], v[inside]
+    origin = np.asarray(sensor_origin_xyz, dtype=np.float64)
+    rays = (xyz if all_inside else xyz[inside]) - origin
+    rng = np.sqrt(np.einsum("ij,ij->i", rays, rays))
+    pixel = v * width + u  # flat index: one gather per image instead of a 2D fancy index
+    image = np.zeros(height * width, dtype=np.float32)
+    image[pixel] = rng
+    seen = np.zeros(height * width, dtype=np.uint8)
+    seen[pixel] = 1
+    image, seen = image.reshape(height, width), seen.reshape(height, width)
+    # Where every pixel of the window has a point, OpenCV's median filter is the answer; the
+    # image border counts as empty, so border pixels take the other path.
+    full = cv2.erode(seen, np.ones((kernel_px, kernel_px), np.uint8), borderType=cv2.BORDER_CONSTANT,
+                     borderValue=0).ravel()[pixel]
+    median = cv2.medianBlur(image, kernel_px).ravel()[pixel]
+    part = np.flatnonzero(full == 0)
+    if part.size:
+        # The windows with empty pixels (holes, dropped flying pixels, the image border): the
+        # median of the ranges there; NaN marks an empty pixel and sorts behind every range.
+        half = kernel_px // 2
+        padded = np.full((height + 2 * half, width + 2 * half), np.nan, dtype=np.float32)
+        padded[half:-half, half:-half] = np.where(seen.astype(bool), image, np.nan)
+        window = np.stack([padded[v[part] + dv, u[part] + du] for dv, du in np.ndindex(kernel_px, kernel_px)], 1)
+        window.sort(axis=1)
+        count = np.isfinite(window).sum(axis=1)  # >= 1: the point itself
+        rows = np.arange(part.size)
+        median[part] = 0.5 * (window[rows, (count - 1) // 2] + window[rows, count // 2])
+    moved = rays * (median / np.maximum(rng, 1e-9))[:, None]
+    moved += origin
+    if all_inside:
+        return moved
+    out = xyz.copy()
+    out[inside] = moved
+    return out
 
 
 def range_weight_factors(

@@ -1,7 +1,7 @@
 """From one ingest `Frame` to the tracker's `Measurements` (paper sections 5.1 and 6).
 
-- depth (ToF or stereo) -> free 3D points, flying pixels removed, weight of the depth kind
-  (optionally falling with range);
+- depth (ToF or stereo) -> free 3D points, flying pixels removed, each range the median of its image
+  window, weight of the depth kind (optionally falling with range);
 - laser scans -> free 3D points with the laser weight;
 - colour image -> every skin-colour candidate blob as a ray, feature "skin", weight NaN (the
   tracker assigns it to the face or a hand and gives it that weight, paper 3.1);
@@ -23,6 +23,7 @@ from voodoo_cli.ingest.types import Frame, Keypoint2D
 from voodoo_cli.sensors.depth import (
     depth_kind,
     flying_pixel_mask,
+    median_range_points,
     projected_depth_image,
     range_weight_factors,
     registered_depth_image,
@@ -138,10 +139,17 @@ def build_measurements(
     depth = frame.depth
     xyz = np.asarray(depth.points_fixed_xyz, dtype=np.float64).reshape(-1, 3)
     origin = np.asarray(depth.sensor2fixed, dtype=np.float64)[:3, 3]
-    fp = settings.depth.flying_pixels
-    if fp.enabled and depth.pixel_uv is not None and depth.image_shape is not None and xyz.shape[0]:
+    fp, rm = settings.depth.flying_pixels, settings.depth.range_median
+    organized = depth.pixel_uv is not None and depth.image_shape is not None and xyz.shape[0] > 0
+    pixel_uv = depth.pixel_uv
+    if fp.enabled and organized:
+        keep = flying_pixel_mask(xyz, pixel_uv, depth.image_shape, origin, fp)
         # np.compress: several times faster than boolean indexing of an (N, 3) array.
-        xyz = np.compress(flying_pixel_mask(xyz, depth.pixel_uv, depth.image_shape, origin, fp), xyz, axis=0)
+        xyz = np.compress(keep, xyz, axis=0)
+        pixel_uv = np.compress(keep, pixel_uv, axis=0)
+    if rm.enabled and organized:
+        # after the flying pixels are gone, so that none of them enters a median
+        xyz = median_range_points(xyz, pixel_uv, depth.image_shape, origin, rm.kernel_px)
     # Not fused: the tracker still needs a start pose (2D-only tracking, paper section 7 / Fig. 6 row 3)
     init_xyz = np.zeros((0, 3)) if "tof" in sensors else xyz
     if "tof" in sensors:

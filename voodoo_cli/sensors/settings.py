@@ -24,6 +24,7 @@ __all__ = [
     "DepthSettings",
     "FlyingPixelSettings",
     "KeypointSettings",
+    "RangeMedian",
     "RangeWeighting",
     "SensorSettings",
     "SensorWeights",
@@ -57,6 +58,14 @@ class FlyingPixelSettings:
 
 
 @dataclass(frozen=True)
+class RangeMedian:
+    """Median of each depth pixel's range over its image window (see `depth.median_range_points`)."""
+
+    enabled: bool
+    kernel_px: int
+
+
+@dataclass(frozen=True)
 class RangeWeighting:
     """Optional per-point weight factor clip((reference_range_m / range) ** exponent, min, max)."""
 
@@ -72,6 +81,7 @@ class DepthSettings:
     kind: str  # "auto", "tof" or "stereo"
     flying_pixels: FlyingPixelSettings
     range_weighting: RangeWeighting
+    range_median: RangeMedian
 
 
 @dataclass(frozen=True)
@@ -137,7 +147,7 @@ class SensorSettings:
     def to_json(self) -> dict[str, Any]:
         """The complete settings document (validates against sensor-config.schema.json)."""
         w, d, s, k = self.weights, self.depth, self.skin, self.keypoints
-        fp, rw = d.flying_pixels, d.range_weighting
+        fp, rw, rm = d.flying_pixels, d.range_weighting, d.range_median
         return {
             "format": "voodoo-sensor-settings",
             "version": 1,
@@ -150,6 +160,7 @@ class SensorSettings:
                 "flying_pixels": {
                     "enabled": fp.enabled, "min_angle_deg": fp.min_angle_deg, "min_support": fp.min_support,
                 },
+                "range_median": {"enabled": rm.enabled, "kernel_px": rm.kernel_px},
                 "range_weighting": {
                     "enabled": rw.enabled, "reference_range_m": rw.reference_range_m, "exponent": rw.exponent,
                     "min_factor": rw.min_factor, "max_factor": rw.max_factor,
@@ -217,6 +228,9 @@ def _from_document(doc: dict[str, Any]) -> SensorSettings:
             range_weighting=RangeWeighting(**{
                 key: (bool(v) if key == "enabled" else float(v)) for key, v in d["range_weighting"].items()
             }),
+            range_median=RangeMedian(
+                enabled=bool(d["range_median"]["enabled"]), kernel_px=int(d["range_median"]["kernel_px"])
+            ),
         ),
         skin=SkinSettings(
             enabled=bool(s["enabled"]),
