@@ -77,8 +77,10 @@ _MAX_SHIFT_M = 0.4  # ... toward them by at most this much (a person gliding 5 m
 _GIRTH_MAX_RESIDUAL_M = 0.04
 _GIRTH_MIN_INLIERS = 0.6
 # the support at the frame's start (the prediction) collapsed: below this times the recent median (a 0.42 m
-# jump of a walking person: 0.06 of 0.70; a quick sidestep out of the view, 2.5 m/s: 0.32 of 0.85)
-_START_COLLAPSE_RATIO = 0.25
+# jump of a walking person: 0.06 of 0.70, 0.09; a 0.4 m jump of a waving one at 10 Hz: 0.13-0.14 of 0.91,
+# 0.14-0.16; a quick sidestep out of the view, 2.5 m/s: 0.32 of 0.85; a hop's landing that the fit followed
+# to 28 mm, cmu_hop-A: 0.21 of 0.90, 0.24, which 0.25 gave up)
+_START_COLLAPSE_RATIO = 0.2
 _START_CHECK_BELOW = 0.85  # ... looked at only when the fitted support fell below this times that median (0.73)
 # a searched arm posture whose hand reaches the hand's skin blob (which the tracked arm's did not) replaces the
 # tracked arm even when its depth score is up to this much (relative) worse
