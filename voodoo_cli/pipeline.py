@@ -7,6 +7,10 @@ half file, and a poses file is only ever beside the reports of the same run. A r
 three files exist and whose poses header carries the same settings fingerprint (`run.settings_sha256`,
 see `pipeline_config.ResolvedRun.settings_sha256`); `force` redoes it.
 
+The frames tracked before the body's sizes settled (the proportion trials and the girth reading) are
+held back and written once they have, tracked again with the settled sizes from the log read a second
+time (`tracker.refine`, pipeline_refine.py); later frames are written as they come.
+
 A log that cannot be read becomes a failed `LogReport` (one line naming the file), never an
 exception, so that a batch goes on. A truncated log (the reader stops early with an `InputError`,
 or reports a problem of severity "error") keeps what was read: complete outputs for the readable
@@ -36,6 +40,7 @@ from voodoo_cli.pipeline_outputs import (
     outputs_complete,
     run_header,
 )
+from voodoo_cli.pipeline_refine import HeldFrame, StartRefiner, retrack
 
 __all__ = [
     "LogReport",
@@ -236,10 +241,29 @@ def _track_resolved(
 
     stopped: list[InputError] = []
     outputs: LogOutputs | None = None
+    refine = run.tracker_settings.refine
+    refiner = StartRefiner(refine.enabled, refine.max_frames)  # the first frames, written once the body settles
+
+    def retrack_held(held: list[HeldFrame], body) -> list[HeldFrame]:
+        again = _open_log(log, options, start_ns, end_ns)  # the log read again: the held frames' measurements
+        try:
+            return retrack(held, body, run.tracker_settings, _frames_safely(again, []),
+                           lambda f: _build_measurements(f, run.sensor_settings, fused),
+                           lambda b, s, up: _make_tracker(b, s, up, clock),
+                           None if run.init is None else run.init.limb2fixed, clock)  # fmt: skip
+        finally:
+            if hasattr(again, "close"):
+                again.close()
+
+    def write_released(tracker) -> None:
+        for h in refiner.release(getattr(tracker, "body", None), retrack_held):
+            outputs.write(h.index, h.result, h.counts, h.s_measurements)
+
     with contextlib.ExitStack() as stack:
         if hasattr(reader, "close"):
             stack.callback(reader.close)
         tracker = None
+        read = 0  # frames read (the first starts from --init)
         for frame in _frames_safely(reader, stopped):
             if outputs is None:
                 fixed = frame.fixed_frame
@@ -254,12 +278,20 @@ def _track_resolved(
             measurements = _build_measurements(frame, run.sensor_settings, fused)
             s_measurements = clock() - t0
             init = None
-            if run.init is not None and outputs.frames == 0:
+            if run.init is not None and read == 0:
                 init = run.init.limb2fixed
+            read += 1
             result = tracker.track(frame.stamp_ns, measurements, init=init)
-            outputs.write(frame.index, result, measurements, s_measurements)
+            if refiner.holding:
+                refiner.hold(frame.index, frame.stamp_ns, result, measurements, s_measurements)
+                if refiner.due(tracker):
+                    write_released(tracker)
+            else:
+                outputs.write(frame.index, result, measurements, s_measurements)
             if progress is not None and hasattr(progress, "frame_done"):
                 progress.frame_done(str(log))
+        if refiner.holding and tracker is not None:  # the log ended before the body settled
+            write_released(tracker)
     seconds = clock() - started
 
     problems = [p for p in getattr(reader, "problems", ())]

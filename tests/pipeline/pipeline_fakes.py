@@ -16,7 +16,7 @@ import numpy as np
 from voodoo_cli.errors import LogFormatError, NoSensorDataError
 from voodoo_cli.ingest.types import DepthObservation, Frame, LogInventory, Problem, SensorSource
 from voodoo_cli.sensors.types import Measurements
-from voodoo_cli.tracking.settings import Smoothing
+from voodoo_cli.tracking.settings import Refine, Smoothing
 from voodoo_cli.tracking.types import STAGES, STEP_STAGES, FrameResult, FrameTiming, StepTiming
 
 LIMBS = ("torso", "head")
@@ -55,6 +55,7 @@ class FakeTrackerSettings:
     max_icp_steps: int = 3
     extra: dict = field(default_factory=dict)
     smoothing: Smoothing = field(default_factory=Smoothing)  # off: the fake frames are written as tracked
+    refine: Refine = field(default_factory=Refine)  # off: the fake frames are written as they come
 
     def to_json(self):
         return {"max_icp_steps": self.max_icp_steps, **self.extra}

@@ -117,7 +117,8 @@ def test_the_tracker_reads_a_slim_subjects_girth(tmp_path):
     log = tmp_path / "slim.mcap"
     simulate_log(log, SimOptions(motion="wave", duration_s=3.0, seed=21, girth_scale=0.75, laser_rate_hz=15.0))
     plain = track_log(log, tmp_path / "plain", TrackOptions(overrides=(("tracker.girth.frames", "0"),)))
-    read = track_log(log, tmp_path / "read", TrackOptions())
+    # (the first frames as first tracked: `tracker.refine` would write them again with the radii read)
+    read = track_log(log, tmp_path / "read", TrackOptions(overrides=(("tracker.refine.enabled", "false"),)))
     radius, plain_radius = _torso_radius(read.poses_path), _torso_radius(plain.poses_path)
     assert radius[0] == pytest.approx(plain_radius[0])  # the height-scaled model at first
     assert plain_radius[-1] == pytest.approx(plain_radius[0])

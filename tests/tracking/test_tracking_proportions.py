@@ -172,7 +172,8 @@ def test_the_tracker_finds_a_long_legged_subjects_legs(tmp_path):
     simulate_log(log, SimOptions(bvh_path=CMU_WALK, in_place=True, duration_s=4.0, seed=11, height_m=1.75,
                                  laser_rate_hz=15.0))  # fmt: skip
     plain = track_log(log, tmp_path / "plain", TrackOptions(overrides=OFF))
-    searched = track_log(log, tmp_path / "searched", TrackOptions())
+    # (the first frames as first tracked: `tracker.refine` would write them again with the chosen legs)
+    searched = track_log(log, tmp_path / "searched", TrackOptions(overrides=(("tracker.refine.enabled", "false"),)))
     thighs = _thigh_lengths(searched.poses_path)
     # the trials end after 5 + 5 x 4 tracked frames: the legs grew then, and stayed
     assert thighs[-1] > 1.05 * thighs[0], (thighs[0], thighs[-1])

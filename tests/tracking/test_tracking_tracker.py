@@ -233,6 +233,22 @@ def test_automatic_initialisation_finds_the_person(human):
     assert np.mean(list(joint_errors(human, results[-1].limb2fixed, truth).values())) < 0.05
 
 
+@pytest.mark.parametrize("trials, girth, settled", [(0, 0, [False, True, True, True]),
+                                                     (4, 0, [False] * 4), (0, 12, [False] * 4)])
+def test_the_shape_settles_once_the_person_is_found_and_the_size_searches_decided(human, trials, girth, settled):
+    """`Tracker.shape_settled` (the refined start's signal, pipeline_refine.py): not before the person is found,
+    and not while the proportion trials or the girth reading still wait for frames."""
+    rng = np.random.default_rng(21)
+    truth = pose_body(human, facing_camera(3.0, -0.4), random_rotvecs(human, rng, scale=0.3))
+    frames = [_scene(human, truth, rng) for _ in range(3)]
+    tracker = Tracker(human, load_settings(overrides={"proportions": {"trials": trials}, "girth": {"frames": girth}}))
+    seen = [tracker.shape_settled]
+    for i, p in enumerate(frames):
+        tracker.track(i, measurements(p))
+        seen.append(tracker.shape_settled)
+    assert seen == settled
+
+
 def test_lost_when_the_person_vanishes_then_reinitialised_when_back(human):
     """A dropout (frames without data) is tolerated for `loss.frames` - 1 frames; a person gone from a
     frame that still has data (the floor) is lost at once; back 1.5 m away, they are found again."""

@@ -244,6 +244,15 @@ class Smoothing:
 
 
 @dataclass(frozen=True)
+class Refine:
+    # re-track the frames tracked before the body's sizes settled (the proportion trials and the girth reading
+    # decided) with the settled body, and write those fits instead (pipeline_refine.py; False: as tracked,
+    # as for a settings file from before)
+    enabled: bool = False
+    max_frames: int = 300  # frames held back for it at most; a body not settled by then keeps their first fits
+
+
+@dataclass(frozen=True)
 class TrackerSettings:
     """All tracker parameters, grouped by loop stage (see the schema's descriptions)."""
 
@@ -264,6 +273,7 @@ class TrackerSettings:
     laser_legs: LaserLegs = LaserLegs()
     girth: Girth = Girth()
     smoothing: Smoothing = Smoothing()
+    refine: Refine = Refine()
 
     def to_json(self) -> dict[str, Any]:
         """The settings file format (as written into every pose-sequence header)."""

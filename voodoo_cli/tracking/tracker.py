@@ -166,6 +166,16 @@ class Tracker:
                                             bg.hold_near_person)
         self.n_background = 0  # the current frame's free points removed as static background
 
+    @property
+    def shape_settled(self) -> bool:
+        """The body's sizes will not change again by themselves: the person was found and measured from a whole
+        view (not `_provisional_scale`), and the proportion trials and the girth reading have decided (or are
+        off). A re-initialisation keeps the sizes from then on (`_initialise` rescales only the first time and
+        when a provisional scale sees the whole person). The pipeline re-tracks the frames before this point
+        with the settled body (`tracker.refine`, pipeline_refine.py)."""
+        return (self._good_poses is not None and not self._provisional_scale and not self._proportions.active
+                and not self._girth.active)  # fmt: skip
+
     def _set_body(self, body: BodyModel) -> None:
         self.body = body
         self.tables: BodyTables = body_tables(body, self.settings)
