@@ -3,7 +3,7 @@
     python benchmarks/bench_track.py                      # sample_logs/*.mcap
     python benchmarks/bench_track.py my.mcap --repeat 3   # other logs; best of 3 runs
 
-Every log is tracked twelve times in the same process: the baseline (ToF only, `--sensors tof`), all
+Every log is tracked thirteen times in the same process: the baseline (ToF only, `--sensors tof`), all
 sensors at the paper's at most 6 ICP steps a frame (`--set tracker.icp.max_steps=6`; the default is 20),
 all sensors without the limb search (`--set tracker.search.min_unexplained=0`), all sensors without the
 proportion trials of the first seconds (`--set tracker.proportions.trials=0`; 20 frames fitted twice with
@@ -13,7 +13,9 @@ the girth reading of the first seconds (`--set tracker.girth.frames=0`), all sen
 (`--body` the shipped human without its elbows' `bend_back_max_rad`), all sensors with the limb search
 started from its postures only (`--set tracker.search.keep_bend=[]`), all sensors with the poses written
 as fitted (`--set tracker.smoothing.sigma_s=0`), all sensors with the recorded depth ranges (`--set
-sensors.depth.range_median.enabled=false`) and all sensors (the default). The
+sensors.depth.range_median.enabled=false`), all sensors with the first frames' fits kept (`--set
+tracker.refine.enabled=false`: nothing is tracked again; on a log whose body changes, the first 27 or so
+frames are tracked twice with it) and all sensors (the default). The
 figures are ratios against the baseline of the same run, so they compare across machines; absolute
 frames per second are printed too. Per-stage figures are medians over the frames of
 the timing CSV the run wrote (milliseconds per frame), and per ICP step from the steps CSV. The limb
@@ -43,8 +45,10 @@ VARIANTS = {
     "all, postures only": {"overrides": (("tracker.search.keep_bend", "[]"),)},
     "all, no smoothing": {"overrides": (("tracker.smoothing.sigma_s", "0"),)},
     "all, no range median": {"overrides": (("sensors.depth.range_median.enabled", "false"),)},
+    "all, first fits kept": {"overrides": (("tracker.refine.enabled", "false"),)},
     "all sensors": {},
 }
+BASELINE = "tof only (baseline)"
 _SEARCHED_S = 0.005  # a frame whose limb search took longer fitted postures (the check alone: under 1 ms)
 
 
@@ -83,6 +87,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("logs", nargs="*", type=Path, help="MCAP logs (default: sample_logs/*.mcap)")
     parser.add_argument("--repeat", type=int, default=1, help="runs per variant; the fastest counts")
     parser.add_argument("--end", type=float, default=None, help="track only the first END seconds of each log")
+    parser.add_argument("--only", action="append", default=[], metavar="TEXT",
+                        help="run only the variants whose name contains TEXT (repeatable; the baseline always runs)")
     args = parser.parse_args(argv)
 
     from voodoo_cli.pipeline_config import TrackOptions
@@ -100,6 +106,8 @@ def main(argv: list[str] | None = None) -> int:
         for log in logs:
             baseline_fps = None
             for name, changes in VARIANTS.items():
+                if args.only and name != BASELINE and not any(text in name for text in args.only):
+                    continue
                 if changes.get("body") == "elbows free":
                     changes = {**changes, "body": free_elbows}
                 options = TrackOptions(force=True, end_s=args.end, **changes)
