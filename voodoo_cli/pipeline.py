@@ -256,7 +256,7 @@ def _track_resolved(
                 again.close()
 
     def write_released(tracker) -> None:
-        for h in refiner.release(getattr(tracker, "body", None), retrack_held):
+        for h in refiner.release(tracker.body, retrack_held):
             outputs.write(h.index, h.result, h.counts, h.s_measurements)
 
     with contextlib.ExitStack() as stack:

@@ -62,8 +62,7 @@ def _same_shape(a: dict, b: dict) -> bool:
 def shapes_differ(held: Iterable[HeldFrame], shapes: dict) -> bool:
     """Some tracked frame of `held` was fitted with limb sizes other than `shapes` (`BodyModel.shapes()`);
     lost frames do not count (their sizes are whatever the tracker held)."""
-    return any(h.result.status != "lost" and getattr(h.result, "shapes", None) is not None
-               and not _same_shape(h.result.shapes, shapes) for h in held)  # fmt: skip
+    return any(h.result.status != "lost" and not _same_shape(h.result.shapes, shapes) for h in held)
 
 
 class StartRefiner:
@@ -80,14 +79,13 @@ class StartRefiner:
 
     def due(self, tracker) -> bool:
         """The held frames are to be released now: the body settled, or `max_frames` are held."""
-        # (a tracker that does not say, a stand-in in a test, is settled)
-        return self.holding and (bool(getattr(tracker, "shape_settled", True)) or len(self.held) >= self.max_frames)
+        return self.holding and (bool(tracker.shape_settled) or len(self.held) >= self.max_frames)
 
     def release(self, body, retrack_held: Callable[[list[HeldFrame], Any], list[HeldFrame]]) -> list[HeldFrame]:
         """The held frames to write, in order: re-tracked by `retrack_held(held, body)` when some were fitted
         with other sizes than `body`'s, else as held. Holding ends here."""
         held, self.held, self.holding = self.held, [], False
-        if not held or body is None or not shapes_differ(held, body.shapes()):
+        if not held or not shapes_differ(held, body.shapes()):
             return held
         out = retrack_held(held, body)
         self.refined = sum(a is not b for a, b in zip(out, held, strict=True))

@@ -48,6 +48,28 @@ def _pixel_angle_rad(rays: np.ndarray, u: np.ndarray, v: np.ndarray) -> float:
     return float(np.median(np.arccos(np.clip(cos, -1.0, 1.0))))
 
 
+def _rays_in_image(
+    points_fixed_xyz: np.ndarray, pixel_uv: np.ndarray, image_shape: tuple[int, int], sensor_origin_xyz: np.ndarray
+) -> tuple[np.ndarray | None, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The points inside the image of an organized source, as the range filters use them.
+
+    Returns (inside, u, v, rays, ranges): `inside` (N,) bool, or None when every point is inside; `u`, `v`
+    (M,) column and row of those points; `rays` (M, 3) metres from `sensor_origin_xyz` to each; `ranges`
+    (M,) their lengths. Ingest never gives points outside the image; the filters leave such points alone.
+    """
+    height, width = image_shape
+    u = pixel_uv[:, 0].astype(np.intp)
+    v = pixel_uv[:, 1].astype(np.intp)
+    inside = (u >= 0) & (u < width) & (v >= 0) & (v < height)
+    xyz = np.asarray(points_fixed_xyz, dtype=np.float64)
+    if inside.all():
+        inside = None
+    else:
+        u, v, xyz = u[inside], v[inside], xyz[inside]
+    rays = xyz - np.asarray(sensor_origin_xyz, dtype=np.float64)
+    return inside, u, v, rays, np.sqrt(np.einsum("ij,ij->i", rays, rays))
+
+
 def flying_pixel_mask(
     points_fixed_xyz: np.ndarray,
     pixel_uv: np.ndarray,
@@ -77,15 +99,7 @@ def flying_pixel_mask(
     if n == 0:
         return keep
     height, width = image_shape
-    u = pixel_uv[:, 0].astype(np.intp)
-    v = pixel_uv[:, 1].astype(np.intp)
-    inside = (u >= 0) & (u < width) & (v >= 0) & (v < height)
-    all_inside = bool(inside.all())
-    if not all_inside:  # ingest should never do this; such points are simply kept
-        u, v = u[inside], v[inside]
-    xyz = points_fixed_xyz if all_inside else points_fixed_xyz[inside]
-    rays = xyz - np.asarray(sensor_origin_xyz, dtype=np.float64)
-    rng = np.sqrt(np.einsum("ij,ij->i", rays, rays))
+    inside, u, v, rays, rng = _rays_in_image(points_fixed_xyz, pixel_uv, image_shape, sensor_origin_xyz)
     delta = _pixel_angle_rad(rays, u, v)
     # A one-pixel NaN border keeps every shifted slice in bounds; NaN compares false both ways,
     # so a missing neighbour is neither smooth nor a jump.
@@ -105,9 +119,9 @@ def flying_pixel_mask(
     straddle = (jump[:4] & jump[4:]).any(axis=0)
     support = smooth.view(np.uint8).sum(axis=0, dtype=np.uint8)
     keep_grid = ~straddle & (support >= settings.min_support)
-    if all_inside:
+    if inside is None:
         return keep_grid[v, u]
-    keep[inside] = keep_grid[v, u]
+    keep[inside] = keep_grid[v, u]  # points outside the image are kept
     return keep
 
 
@@ -140,15 +154,8 @@ def median_range_points(
     if xyz.shape[0] == 0:
         return xyz.copy()
     height, width = image_shape
-    u = pixel_uv[:, 0].astype(np.intp)
-    v = pixel_uv[:, 1].astype(np.intp)
-    inside = (u >= 0) & (u < width) & (v >= 0) & (v < height)
-    all_inside = bool(inside.all())
-    if not all_inside:  # ingest should never do this; such points stay as they are
-        u, v = u[inside], v[inside]
+    inside, u, v, rays, rng = _rays_in_image(xyz, pixel_uv, image_shape, sensor_origin_xyz)
     origin = np.asarray(sensor_origin_xyz, dtype=np.float64)
-    rays = (xyz if all_inside else xyz[inside]) - origin
-    rng = np.sqrt(np.einsum("ij,ij->i", rays, rays))
     pixel = v * width + u  # flat index: one gather per image instead of a 2D fancy index
     image = np.zeros(height * width, dtype=np.float32)
     image[pixel] = rng
@@ -174,9 +181,9 @@ def median_range_points(
         median[part] = 0.5 * (window[rows, (count - 1) // 2] + window[rows, count // 2])
     moved = rays * (median / np.maximum(rng, 1e-9))[:, None]
     moved += origin
-    if all_inside:
+    if inside is None:
         return moved
-    out = xyz.copy()
+    out = xyz.copy()  # points outside the image stay as they are
     out[inside] = moved
     return out
 
