@@ -40,7 +40,7 @@ from voodoo_cli.pipeline_outputs import (
     outputs_complete,
     run_header,
 )
-from voodoo_cli.pipeline_refine import HeldFrame, StartRefiner, retrack
+from voodoo_cli.pipeline_refine import HeldFrame, StartRefiner, pick_facing_the_walk, retrack, retrack_backward
 
 __all__ = [
     "LogReport",
@@ -71,7 +71,8 @@ class LogReport:
     `status`: "tracked" (outputs written), "skipped" (outputs already complete for these settings),
     "truncated" (the log ended early; outputs written for what was read; exit code 3) or "failed"
     (no outputs; `error` says why). `frames` counts frames written; `tracked_frames` those whose status
-    is not "lost"; `seconds` the wall time of reading and tracking.
+    is not "lost"; `refined_frames` those written from the second tracking of the start with the settled
+    body (`tracker.refine`); `seconds` the wall time of reading and tracking.
     """
 
     log: str
@@ -80,6 +81,7 @@ class LogReport:
     frames: int = 0
     tracked_frames: int = 0
     mean_icp_steps: float = 0.0
+    refined_frames: int = 0
     seconds: float = 0.0
     poses_path: str | None = None
     outputs: tuple[str, ...] = ()
@@ -109,6 +111,8 @@ class LogReport:
             f"{self.log}: {self.frames} frames, {self.tracked_percent:.1f}% tracked, "
             f"{self.mean_icp_steps:.2f} ICP steps/frame, {self.fps:.1f} frames/s -> {self.poses_path}"
         )
+        if self.refined_frames:
+            text += f" (first {self.refined_frames} frames tracked again with the settled body)"
         return text + (" (log truncated)" if self.status == "truncated" else "")
 
 
@@ -244,16 +248,35 @@ def _track_resolved(
     refine = run.tracker_settings.refine
     refiner = StartRefiner(refine.enabled, refine.max_frames)  # the first frames, written once the body settles
 
-    def retrack_held(held: list[HeldFrame], body) -> list[HeldFrame]:
+    @contextlib.contextmanager
+    def read_again():
         again = _open_log(log, options, start_ns, end_ns)  # the log read again: the held frames' measurements
         try:
-            return retrack(held, body, run.tracker_settings, _frames_safely(again, []),
-                           lambda f: _build_measurements(f, run.sensor_settings, fused),
-                           lambda b, s, up: _make_tracker(b, s, up, clock),
-                           None if run.init is None else run.init.limb2fixed, clock)  # fmt: skip
+            yield _frames_safely(again, [])
         finally:
             if hasattr(again, "close"):
                 again.close()
+
+    def build(frame):
+        return _build_measurements(frame, run.sensor_settings, fused)
+
+    def make(body, settings, up_fixed):
+        return _make_tracker(body, settings, up_fixed, clock)
+
+    def retrack_held(held: list[HeldFrame], body) -> list[HeldFrame]:
+        backward = None
+        if refine.direction in ("backward", "both") and run.init is None:  # --init: a pose for the first frame
+            with read_again() as frames:
+                backward = retrack_backward(held, body, run.tracker_settings, frames, build, make, clock,
+                                            refine.max_held_mb * 1e6)  # fmt: skip
+            if backward is not None and refine.direction == "backward":
+                return backward
+        with read_again() as frames:
+            forward = retrack(held, body, run.tracker_settings, frames, build, make,
+                              None if run.init is None else run.init.limb2fixed, clock)  # fmt: skip
+        if backward is None:
+            return forward
+        return pick_facing_the_walk(forward, backward, body.root, tracker.up_fixed, run.tracker_settings.heading)
 
     def write_released(tracker) -> None:
         for h in refiner.release(tracker.body, retrack_held):
@@ -312,6 +335,7 @@ def _track_resolved(
         frames=outputs.frames,
         tracked_frames=outputs.tracked,
         mean_icp_steps=outputs.icp_steps / outputs.frames if outputs.frames else 0.0,
+        refined_frames=refiner.refined,
         seconds=seconds,
         poses_path=str(paths.poses),
         outputs=tuple(str(p) for p in paths.all()),

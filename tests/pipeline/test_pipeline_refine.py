@@ -6,6 +6,8 @@ simulated long-legged subject (CMU motion capture), with and without `tracker.re
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -15,8 +17,18 @@ import pytest
 from voodoo_cli.evaluation import evaluate
 from voodoo_cli.outputs.poses import read_pose_sequence
 from voodoo_cli.pipeline import TrackOptions, track_log
-from voodoo_cli.pipeline_refine import StartRefiner, retrack, shapes_differ
+from voodoo_cli.pipeline_refine import (
+    HeldFrame,
+    StartRefiner,
+    measurements_nbytes,
+    pick_facing_the_walk,
+    retrack,
+    retrack_backward,
+    shapes_differ,
+)
+from voodoo_cli.sensors.types import Measurements
 from voodoo_cli.sim import SimOptions, simulate_log
+from voodoo_cli.tracking.settings import load_settings
 
 CMU_WALK = Path(__file__).resolve().parents[3] / "shared" / "data" / "bvh" / "cmu_131_01_walk.bvh"
 
@@ -154,6 +166,123 @@ def test_retrack_keeps_the_first_fit_of_a_frame_the_second_reading_does_not_reac
     assert out[2] is refiner.held[2]
 
 
+@dataclass(frozen=True)
+class _Fit:
+    status: str
+    shapes: dict
+    stamp_ns: int
+
+
+class _ReversedTracker(_Tracker):
+    time_reversed = False
+
+    def track(self, stamp_ns, measurements, init=None):
+        self.calls.append((stamp_ns, init, self.time_reversed))
+        return _Fit("tracking", self.body.shapes(), stamp_ns)
+
+
+def _held_for_backward(indices, last_status="tracking"):
+    refiner = StartRefiner(True, 10)
+    for i in indices:
+        status = last_status if i == indices[-1] else "tracking"
+        fit = SimpleNamespace(**vars(_result(0.43, status=status)), limb2fixed={"torso": np.eye(4) * (i + 1)})
+        refiner.hold(i, 100 * i, fit, _measurements(), 0.0)
+    return refiner.held
+
+
+def _frames(indices):
+    return [SimpleNamespace(index=i, stamp_ns=100 * i, up_fixed=(0.0, 0.0, 1.0)) for i in indices]
+
+
+def test_retrack_backward_starts_from_the_last_fit_and_goes_back_in_mirrored_time():
+    held = _held_for_backward([2, 3, 4])
+    made: list[_ReversedTracker] = []
+    built: list[int] = []
+    settings = _Settings()
+
+    def make(body, s, up):
+        made.append(_ReversedTracker(body, s, up))
+        return made[-1]
+
+    def build(frame):
+        built.append(frame.index)
+        return _measurements()
+
+    out = retrack_backward(held, _Body(0.48), settings, iter(_frames(range(1, 9))), build, make, lambda: 0.0,
+                           1e9)  # fmt: skip
+    assert built == [2, 3, 4] and len(made) == 1 and made[0].body.length_m == 0.48
+    assert settings.overrides == {"proportions.trials": 0, "girth.frames": 0, "init.scale_to_height": False,
+                                  "refine.enabled": False}  # fmt: skip
+    calls = made[0].calls
+    # frames 4, 3, 2 at 2 t_last - t: time runs forwards for the tracker, which is told it is reversed
+    assert [stamp for stamp, _, _ in calls] == [400, 500, 600] and all(rev for _, _, rev in calls)
+    assert calls[0][1] == held[-1].result.limb2fixed and [init is None for _, init, _ in calls] == [False, True, True]
+    assert [h.index for h in out] == [2, 3, 4] and [h.result.stamp_ns for h in out] == [200, 300, 400]
+    assert [h.stamp_ns for h in out] == [200, 300, 400]
+    assert all(h.result.shapes["l_upper_leg"][2] == 0.48 for h in out)
+
+
+def test_retrack_backward_declines_where_it_cannot_start_or_hold_the_frames():
+    def make(body, settings, up_fixed):
+        return _ReversedTracker(body, settings, up_fixed)
+
+    def build(frame):
+        return _measurements()
+
+    args = (_Body(0.48), _Settings())
+    one_frame = measurements_nbytes(_measurements())
+    assert one_frame == 100 * 3 * 8  # the points: the counts and ray count are no arrays
+    lost_last = _held_for_backward([2, 3, 4], last_status="lost")
+    assert retrack_backward(lost_last, *args, iter(_frames(range(9))), build, make, lambda: 0.0, 1e9) is None
+    held = _held_for_backward([2, 3, 4])
+    short = iter(_frames(range(4)))  # the second reading ends before the last held frame
+    assert retrack_backward(held, *args, short, build, make, lambda: 0.0, 1e9) is None
+    over = iter(_frames(range(9)))
+    assert retrack_backward(held, *args, over, build, make, lambda: 0.0, 2.5 * one_frame) is None
+    fits = iter(_frames(range(9)))
+    assert retrack_backward(held, *args, fits, build, make, lambda: 0.0, 3 * one_frame) is not None
+
+
+def _walker(xs_m, facing_x, tag):
+    """Held frames at 15 Hz whose torso stands at x = xs_m (F,) facing +x (1) or -x (-1) per frame."""
+    out = []
+    for i, (x, f) in enumerate(zip(xs_m, facing_x, strict=True)):
+        T = np.diag([f, f, 1.0, 1.0])  # facing -x: turned half round about z
+        T[0, 3] = x
+        fit = _Fit("tracking", {}, int(i * 1e9 / 15))
+        fit = SimpleNamespace(**vars(fit), limb2fixed={"torso": T}, tag=tag)
+        out.append(HeldFrame(i, fit.stamp_ns, fit, None, 0.0))
+    return out
+
+
+def test_the_walk_picks_the_pass_that_faces_it_over_the_whole_turned_stretch():
+    heading = load_settings().heading
+    t = np.arange(20) / 15.0
+    walk = 0.8 * t  # along +x at 0.8 m/s, from standing: the first frames are too slow to tell
+    walk[:3] = walk[3] * np.array([0.0, 0.3, 0.7])
+    turned_first = [-1.0] * 8 + [1.0] * 12  # the forward pass faced the start the wrong way round
+    forward, backward = _walker(walk, turned_first, "f"), _walker(walk, [1.0] * 20, "b")
+    picked = pick_facing_the_walk(forward, backward, "torso", (0.0, 0.0, 1.0), heading)
+    assert [h.result.tag for h in picked] == ["b"] * 8 + ["f"] * 12
+    # the backward pass turned round instead: the forward fits stay
+    forward, backward = _walker(walk, [1.0] * 20, "f"), _walker(walk, turned_first, "b")
+    picked = pick_facing_the_walk(forward, backward, "torso", (0.0, 0.0, 1.0), heading)
+    assert all(p is f for p, f in zip(picked, forward, strict=True))
+    # no walk (swaying in place), nothing to tell: the forward fits stay
+    sway = 0.2 * np.sin(2 * np.pi * t)
+    forward, backward = _walker(sway, turned_first, "f"), _walker(sway, [1.0] * 20, "b")
+    picked = pick_facing_the_walk(forward, backward, "torso", (0.0, 0.0, 1.0), heading)
+    assert all(p is f for p, f in zip(picked, forward, strict=True))
+
+
+def test_measurements_nbytes_counts_every_array_of_a_frame():
+    m = Measurements(points_xyz=np.zeros((10, 3)), point_weights=np.ones(10),
+                     point_sensor=np.zeros(10, dtype=np.int16), sensor_names=("tof",))  # fmt: skip
+    assert measurements_nbytes(m) == sum(getattr(m, f.name).nbytes for f in dataclasses.fields(m)
+                                         if isinstance(getattr(m, f.name), np.ndarray))  # fmt: skip
+    assert measurements_nbytes(m) >= 10 * 3 * 8 + 10 * 8 + 10 * 2
+
+
 # --- the real pipeline ------------------------------------------------------------------------------
 
 
@@ -190,6 +319,14 @@ def test_every_frame_is_written_with_the_settled_legs(cmu_runs):
     assert refined.frames == first.frames and refined.tracked_frames == first.tracked_frames
 
 
+def test_the_summary_counts_the_frames_tracked_again(cmu_runs):
+    _, first, refined = cmu_runs
+    settled = int(np.nonzero(_thighs(first.poses_path) != _thighs(first.poses_path)[-1])[0].max()) + 1
+    assert first.refined_frames == 0 and "tracked again" not in first.summary()
+    assert settled <= refined.refined_frames < refined.frames
+    assert f"(first {refined.refined_frames} frames tracked again with the settled body)" in refined.summary()
+
+
 def test_the_frames_after_the_settling_are_the_first_tracking(cmu_runs):
     _, first, refined = cmu_runs
     a = read_pose_sequence(first.poses_path).frames
@@ -214,3 +351,19 @@ def test_the_timing_report_has_one_row_per_frame_in_order(cmu_runs):
 
     timing = pd.read_csv(Path(refined.poses_path).with_name("cmu.timing.csv"))
     assert list(timing["frame"]) == list(range(refined.frames))
+
+
+
+def test_the_backward_pass_gives_a_profile_start_the_established_track(tmp_path):
+    """The near built-in walk of the accuracy matrix (walk-B: 1.575 m, girth 1.2, 2 m away, walking across
+    the view), its first 2.5 s: the person is first seen in profile, where front and back look alike. The
+    backward pass tracks the start from the settled track's pose, and the walk picks it over the forward
+    pass's fresh start facing the other way (22 cm off until the walk turns it, docs/tracker.md "Refining
+    the start"): each of the first eight frames is within 10 cm on average over its joints."""
+    log = tmp_path / "walk.mcap"
+    simulate_log(log, SimOptions(motion="walk", duration_s=2.5, height_m=1.575, girth_scale=1.2, distance_m=2.0,
+                                 yaw_deg=120.0, seed=109))  # fmt: skip
+    report = track_log(log, tmp_path / "out", TrackOptions())
+    assert report.refined_frames > 8
+    errors = _frame_errors_mm(Path(report.poses_path), log)
+    assert np.all(errors[:8] < 100.0), errors[:8]

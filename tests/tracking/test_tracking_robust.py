@@ -104,13 +104,14 @@ def test_profile_walker_faces_the_way_it_walks(tmp_path):
     # (its joints are not yet close: profile walking is the tracker's weak case, see docs/tracker.md)
 
 
-def _walk_turns(human, path_xy, rate_hz=15.0, **heading):
+def _walk_turns(human, path_xy, rate_hz=15.0, time_reversed=False, **heading):
     """Frame indices where `Tracker._check_heading` turned a model facing +x whose root follows `path_xy`
-    (F, 2) m in the fixed frame."""
+    (F, 2) m in the fixed frame (with `time_reversed`: the tracker is told the frames run backwards)."""
     settings = load_settings()
     if heading:
         settings = dataclasses.replace(settings, heading=dataclasses.replace(settings.heading, **heading))
     tracker = Tracker(human, settings)
+    tracker.time_reversed = time_reversed
     poses = np.stack([pose_body(human, facing_camera(2.5, yaw_rad=np.pi))[n] for n in human.limb_names])
     turned = []
     for i, (x, y) in enumerate(path_xy):
@@ -137,6 +138,18 @@ def test_walking_backwards_turns_the_model_and_swaying_does_not(human):
     sway = np.column_stack([0.2 * np.sin(2 * np.pi * 1.0 * t), 0.02 * np.cos(2 * np.pi * 0.5 * t)])
     assert not _walk_turns(human, sway)
     assert _walk_turns(human, sway, min_straightness=0.0)
+
+
+def test_in_reversed_time_a_walk_forwards_seems_backwards_and_is_not_turned(human):
+    """The refined start's backward pass (pipeline_refine.retrack_backward) shows the tracker a walk in
+    reverse: a person walking forwards along +x seems to move along -x. Told so (`time_reversed`), the
+    check keeps the model facing +x, and turns a model whose root seems to walk the way it faces (a person
+    really walking backwards)."""
+    t = np.arange(30) / 15.0
+    seems_backwards = np.column_stack([-0.8 * t, np.zeros_like(t)])
+    assert _walk_turns(human, seems_backwards) and not _walk_turns(human, seems_backwards, time_reversed=True)
+    seems_forwards = -seems_backwards
+    assert not _walk_turns(human, seems_forwards) and _walk_turns(human, seems_forwards, time_reversed=True)
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3])

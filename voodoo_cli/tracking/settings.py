@@ -250,6 +250,12 @@ class Refine:
     # as for a settings file from before)
     enabled: bool = False
     max_frames: int = 300  # frames held back for it at most; a body not settled by then keeps their first fits
+    # "backward": the second tracker starts from the first one's fit of the last held frame and tracks the
+    # held frames in reverse order (a track's start, without history, is its weakest: an initialisation
+    # turned round in profile); "forward": from the first frame, initialised afresh (as for a file from
+    # before); "both": both, each frame taking the forward fit unless only the backward one faces the walk
+    direction: str = "forward"
+    max_held_mb: float = 1024.0  # the backward pass holds the frames' measurements; above this it goes forward
 
 
 @dataclass(frozen=True)

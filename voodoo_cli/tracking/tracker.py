@@ -144,6 +144,9 @@ class Tracker:
         self._viewpoint = np.array(cp.viewpoint_m) if cp.visible_side else None
         self._track_xyz: list[tuple[int, np.ndarray]] = []  # (stamp_ns, root position) of the recent frames
         self._backwards = 0  # frames in a row in which the person seemed to walk backwards
+        # the frames come in reverse time order, their stamps mirrored (the refined start's backward pass,
+        # pipeline_refine.py): a person walking forwards then seems to walk backwards (`_check_heading`)
+        self.time_reversed = False
         self._face_away = 0  # frames in a row in which the camera saw a face behind the model's back
         self._skin_tone = SkinTone(settings.features.skin_tone_tolerance)  # the person's face chroma, learned
         self._off_tone = 0  # skin blobs of the current frame dropped as not the person's skin tone
@@ -907,7 +910,8 @@ class Tracker:
 
         Over the last `heading.window_s`, when the root moved faster than `heading.min_speed_mps` along a
         straight path (displacement at least `heading.min_straightness` of the path) and the body's
-        forward axis points against the motion (cosine below `-heading.min_cosine`) in
+        forward axis points against the motion (with `time_reversed`: along it; cosine below
+        `-heading.min_cosine`) in
         `heading.frames` frames in a row, the model is relabelled: left and right limbs swap poses and
         every limb turns 180 degrees about its own axis. Every surface stays where it was (the fit to the
         data is unchanged), only front and back, left and right are exchanged.
@@ -928,7 +932,9 @@ class Tracker:
         speed = float(np.linalg.norm(v))
         fwd = poses[self._root, :3, 0] - (poses[self._root, :3, 0] @ up) * up
         fwd /= max(np.linalg.norm(fwd), 1e-9)
-        backwards = speed > h.min_speed_mps and fwd @ v / speed < -h.min_cosine
+        # in reversed time the root's path runs against the walk: the model should face against it
+        along = -(fwd @ v) if self.time_reversed else fwd @ v
+        backwards = speed > h.min_speed_mps and along / speed < -h.min_cosine
         if backwards and h.min_straightness > 0:
             backwards = self._walked_straight(recent, v)
         self._backwards = self._backwards + 1 if backwards else 0
