@@ -33,7 +33,7 @@ first frame) and when the last held frame is lost. "backward" and "forward" run 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from types import SimpleNamespace
 from typing import Any
@@ -122,6 +122,21 @@ def _second_settings(settings):
                              "refine.enabled": False})  # fmt: skip
 
 
+def _read_held(held: list[HeldFrame], frames: Iterable[Any], build: Callable[[Any], Any],
+               clock: Callable[[], float]) -> Iterator[tuple[Any, Any, float]]:  # fmt: skip
+    """(frame, its measurements, seconds to build them) for each of the log's `frames` read again that is
+    one of `held`, in order, stopping after the last held frame."""
+    wanted = {h.index for h in held}
+    last = held[-1].index
+    for frame in frames:
+        if frame.index > last:
+            break
+        if frame.index in wanted:
+            t0 = clock()
+            measurements = build(frame)
+            yield frame, measurements, clock() - t0
+
+
 def retrack_backward(held: list[HeldFrame], body, settings, frames: Iterable[Any], build: Callable[[Any], Any],
                      make_tracker: Callable[[Any, Any, Any], Any], clock: Callable[[], float],
                      max_bytes: float) -> list[HeldFrame] | None:  # fmt: skip
@@ -134,22 +149,14 @@ def retrack_backward(held: list[HeldFrame], body, settings, frames: Iterable[Any
     as `retrack`'s."""
     if not held or held[-1].result.status != "tracking":
         return None
-    wanted = {h.index for h in held}
-    last = held[-1].index
     todo: list[tuple[Any, Any, float]] = []
     size = 0
-    for frame in frames:
-        if frame.index > last:
-            break
-        if frame.index not in wanted:
-            continue
-        t0 = clock()
-        measurements = build(frame)
-        todo.append((frame, measurements, clock() - t0))
-        size += measurements_nbytes(measurements)
+    for item in _read_held(held, frames, build, clock):
+        todo.append(item)
+        size += measurements_nbytes(item[1])
         if size > max_bytes:
             return None
-    if not todo or todo[-1][0].index != last:
+    if not todo or todo[-1][0].index != held[-1].index:
         return None
     t_last = int(todo[-1][0].stamp_ns)
     tracker = make_tracker(body, _second_settings(settings), todo[-1][0].up_fixed)
@@ -243,20 +250,12 @@ def retrack(held: list[HeldFrame], body, settings, frames: Iterable[Any], build:
     run's `--init`) starts the first frame. A held frame the second reading does not reach (a log that
     now ends sooner) keeps its first fit."""
     second = _second_settings(settings)
-    wanted = {h.index for h in held}
-    first, last = held[0].index, held[-1].index
+    first = held[0].index
     tracker = None
     again: dict[int, HeldFrame] = {}
-    for frame in frames:
-        if frame.index > last:
-            break
-        if frame.index not in wanted:
-            continue
+    for frame, measurements, s_measurements in _read_held(held, frames, build, clock):
         if tracker is None:
             tracker = make_tracker(body, second, frame.up_fixed)
-        t0 = clock()
-        measurements = build(frame)
-        s_measurements = clock() - t0
         result = tracker.track(frame.stamp_ns, measurements, init=init if frame.index == first else None)
         again[frame.index] = HeldFrame(frame.index, int(frame.stamp_ns), result, counts_of(measurements),
                                        s_measurements)  # fmt: skip

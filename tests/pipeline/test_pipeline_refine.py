@@ -127,23 +127,29 @@ class _Tracker:
         return SimpleNamespace(status="tracking", shapes=self.body.shapes(), stamp_ns=stamp_ns)
 
 
-def test_retrack_tracks_the_held_frames_again_with_the_settled_body_and_no_searches():
-    refiner = StartRefiner(True, 10)
-    for i in (2, 3, 4):
-        refiner.hold(i, 100 * i, _result(0.43), _measurements(), 0.0)
-    frames = [SimpleNamespace(index=i, stamp_ns=100 * i, up_fixed=(0.0, 0.0, 1.0)) for i in range(1, 9)]
-    made: list[_Tracker] = []
+def _recording(tracker_class):
+    """(trackers made, frame indices built, make_tracker, build) for `retrack` and `retrack_backward`."""
+    made: list = []
     built: list[int] = []
-    settings = _Settings()
 
-    def make(body, s, up):
-        made.append(_Tracker(body, s, up))
+    def make(body, settings, up_fixed):
+        made.append(tracker_class(body, settings, up_fixed))
         return made[-1]
 
     def build(frame):
         built.append(frame.index)
         return _measurements()
 
+    return made, built, make, build
+
+
+def test_retrack_tracks_the_held_frames_again_with_the_settled_body_and_no_searches():
+    refiner = StartRefiner(True, 10)
+    for i in (2, 3, 4):
+        refiner.hold(i, 100 * i, _result(0.43), _measurements(), 0.0)
+    frames = [SimpleNamespace(index=i, stamp_ns=100 * i, up_fixed=(0.0, 0.0, 1.0)) for i in range(1, 9)]
+    made, built, make, build = _recording(_Tracker)
+    settings = _Settings()
     start = {"torso": np.eye(4)}
     out = retrack(refiner.held, _Body(0.48), settings, iter(frames), build, make, start, lambda: 0.0)
     assert [h.index for h in out] == [2, 3, 4]
@@ -196,18 +202,8 @@ def _frames(indices):
 
 def test_retrack_backward_starts_from_the_last_fit_and_goes_back_in_mirrored_time():
     held = _held_for_backward([2, 3, 4])
-    made: list[_ReversedTracker] = []
-    built: list[int] = []
+    made, built, make, build = _recording(_ReversedTracker)
     settings = _Settings()
-
-    def make(body, s, up):
-        made.append(_ReversedTracker(body, s, up))
-        return made[-1]
-
-    def build(frame):
-        built.append(frame.index)
-        return _measurements()
-
     out = retrack_backward(held, _Body(0.48), settings, iter(_frames(range(1, 9))), build, make, lambda: 0.0,
                            1e9)  # fmt: skip
     assert built == [2, 3, 4] and len(made) == 1 and made[0].body.length_m == 0.48
