@@ -128,17 +128,18 @@ class RunSpec:
     calibrate: bool = False
     init_from: RunSpec | None = None  # start from frame 0 of that run's poses (`voodoo track --init`)
     in_view_only: bool = False  # track only the longest stretch with the person in view (--start/--end)
+    fixed_sizes: bool = False  # `voodoo track --fixed-sizes`: the body model's sizes, none learned
 
     @property
     def tag(self) -> str:
         tag = (self.sensors or "default").replace(",", "+") + ("-calibrate" if self.calibrate else "")
-        tag += "-inview" if self.in_view_only else ""
+        tag += ("-inview" if self.in_view_only else "") + ("-fixed-sizes" if self.fixed_sizes else "")
         return tag + (f"-init-{self.init_from.tag}" if self.init_from else "")
 
     @property
-    def key(self) -> tuple[str, str, bool, str, bool]:
+    def key(self) -> tuple[str, str, bool, str, bool, bool]:
         return (self.log.name, self.sensors or "", self.calibrate, self.init_from.tag if self.init_from else "",
-                self.in_view_only)
+                self.in_view_only, self.fixed_sizes)
 
 
 @dataclass
@@ -148,7 +149,8 @@ class Plan:
     across: list[RunSpec] = field(default_factory=list)  # the walks across the view: in view only
     fusion: list[tuple[str, RunSpec]] = field(default_factory=list)  # (row label, run)
     laser: list[tuple[RunSpec, RunSpec]] = field(default_factory=list)  # (without, with)
-    calibration: list[tuple[RunSpec, RunSpec]] = field(default_factory=list)  # (without, with)
+    # (the body model's sizes kept, without --calibrate (the sizes learned while tracking), with it)
+    calibration: list[tuple[RunSpec, RunSpec, RunSpec]] = field(default_factory=list)
     recovery: list[RunSpec] = field(default_factory=list)
     whole: list[tuple[RunSpec, RunSpec]] = field(default_factory=list)  # BVH logs: (whole log, in view only)
 
@@ -227,7 +229,8 @@ def build_plan(*, quick: bool, sensors: str | None, calibrate: bool, with_bvh: b
                    RunSpec(plan.logs[n], ALL_SENSORS, in_view_only=plan.logs[n].across))
                   for n in laser_logs if n in plan.logs]
     calib_logs = ["walk-A"] if quick else ["wave-A", "wave-B", "walk-A", "walk-B"]
-    plan.calibration = [(RunSpec(plan.logs[n], ALL_SENSORS), RunSpec(plan.logs[n], ALL_SENSORS, calibrate=True))
+    plan.calibration = [(RunSpec(plan.logs[n], ALL_SENSORS, fixed_sizes=True), RunSpec(plan.logs[n], ALL_SENSORS),
+                         RunSpec(plan.logs[n], ALL_SENSORS, calibrate=True))
                         for n in calib_logs if n in plan.logs]
 
     recovery = [  # (name, motion, duration, events)
@@ -403,6 +406,8 @@ def _track_and_eval(run: RunSpec, log_path: Path, out: Path, work: Path) -> dict
         args += ["--sensors", run.sensors]
     if run.calibrate:
         args.append("--calibrate")
+    if run.fixed_sizes:
+        args.append("--fixed-sizes")
     if run.init_from is not None:
         args += ["--init", f"{_out_dir(run.init_from, work) / (log_path.stem + '.poses.jsonl')}:0"]
     if run.in_view_only:
@@ -696,26 +701,32 @@ def _pooled_legs(plan: Plan, results: dict[tuple, dict]) -> tuple[tuple[float, f
 
 
 def calibration_table(plan: Plan, results: dict[tuple, dict]) -> tuple[list[str], list[str], list[list[Any]]]:
-    header = ["log", "height m", "girth", "mean without mm", "mean with mm", "change %", "within 10 cm without %",
+    header = ["log", "height m", "girth", "mean body model's sizes mm", "mean without mm", "mean with mm",
+              "change %", "change against the body model's sizes %", "within 10 cm without %",
               "within 10 cm with %", "model stature without m", "model stature with m", "thigh girth fitted",
               "thigh girth true", "calibration in header", "warnings with --calibrate"]
     rows = []
-    for without, with_ in plan.calibration:
+    for fixed, without, with_ in plan.calibration:
         ra, rb = results[without.key], results[with_.key]
-        a, b = ra.get("in_view"), rb.get("in_view")
+        a, b, f = ra.get("in_view"), rb.get("in_view"), results[fixed.key].get("in_view")
         log = without.log
-        if a is None or b is None:
-            rows.append([log.name, f"{log.height_m:g}", f"{log.girth:g}", *[None] * 11])
+        if a is None or b is None or f is None:
+            rows.append([log.name, f"{log.height_m:g}", f"{log.girth:g}", *[None] * 13])
             continue
-        rows.append([log.name, f"{log.height_m:g}", f"{log.girth:g}", a["mean_error_mm"], b["mean_error_mm"],
-                     _change(a["mean_error_mm"], b["mean_error_mm"]), a["within_10cm_pct"], b["within_10cm_pct"],
+        rows.append([log.name, f"{log.height_m:g}", f"{log.girth:g}", f["mean_error_mm"], a["mean_error_mm"],
+                     b["mean_error_mm"], _change(a["mean_error_mm"], b["mean_error_mm"]),
+                     _change(f["mean_error_mm"], b["mean_error_mm"]), a["within_10cm_pct"], b["within_10cm_pct"],
                      f"{ra['header']['stature_m']:.3f}", f"{rb['header']['stature_m']:.3f}",
                      _thigh_girth(rb["header"]["calibration"]), f"{log.height_m / 1.75 * log.girth:.3f}",
                      rb["header"]["calibration"] is not None,
                      "; ".join(w.split(".mcap: ", 1)[-1] for w in rb["warnings"])[:200] or "none"])
     lines = ["Subjects at least 10 % off the default body (1.75 m, girth x1); tracked with every sensor, without and "
-             "with `--calibrate`. Target: the error drops measurably with calibration and the fitted sizes are in "
-             "the poses header. Model stature = rest-pose top of the head of the header's body model. Thigh girth "
+             "with `--calibrate`, and with `--fixed-sizes` (the body model's sizes: no scaling to the height, no "
+             "proportion trials, no girth reading). Without `--calibrate` the tracker learns the sizes itself while "
+             "tracking (docs/calibration.md \"Against the tracker's own sizes\"): \"change %\" is `--calibrate` "
+             "against that, \"change against the body model's sizes %\" against no size fitting at all. Target: "
+             "the error drops measurably with calibration and the fitted sizes are in the poses header. "
+             "Model stature = rest-pose top of the head of the header's body model. Thigh girth "
              "= the thigh half-axes of the body the log was tracked with over the body model's (the chosen round's: "
              "the height scale alone when the calibration kept the height-scaled model); true: the simulated "
              "subject's, height / 1.75 x girth."]

@@ -168,10 +168,13 @@ def simulate_command(output: Path, bvh_path: Path | None, tof_resolution: str, e
               help="Logs tracked at once in a local process pool.")
 @click.option("--scheduler", metavar="ADDRESS", help="Dask distributed scheduler to run the logs on (voodoo[dask]).")
 @click.option("--calibrate", is_flag=True, help="Calibrate the body's limb sizes from the log (shape calibration).")
+@click.option("--fixed-sizes", is_flag=True,
+              help="Keep the body model's limb sizes: no scaling to the person's height, no proportion trials, "
+                   "no girth reading (for a --body measured from the person).")
 @click.option("--force", is_flag=True, help="Re-track logs whose outputs are already complete.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar, no summary lines (warnings and errors still).")
 def track(logs, out_dir, body, config, overrides, sensors, init, start_s, end_s, tof_topic, camera_topic,
-          laser_topic, fixed_frame, up, jobs, scheduler, calibrate, force, quiet) -> int:
+          laser_topic, fixed_frame, up, jobs, scheduler, calibrate, fixed_sizes, force, quiet) -> int:
     """Track the person in each LOG: write poses and timing reports to -o.
 
     \b
@@ -192,7 +195,8 @@ def track(logs, out_dir, body, config, overrides, sensors, init, start_s, end_s,
     options = TrackOptions(
         body=body, config=config, overrides=parse_overrides(overrides), sensors=parse_sensors(sensors), init=init,
         start_s=start_s, end_s=end_s, tof_topic=tof_topic, camera_topic=camera_topic, laser_topic=laser_topic,
-        fixed_frame=fixed_frame, up=up, calibrate=calibrate, force=force, jobs=jobs, scheduler=scheduler,
+        fixed_frame=fixed_frame, up=up, calibrate=calibrate, fixed_sizes=fixed_sizes, force=force, jobs=jobs,
+        scheduler=scheduler,
     )
     progress = ConsoleProgress(show_bar=terminal_is_interactive(), quiet=quiet)
     exit_on_sigterm()  # a terminated run removes its partial files like Ctrl-C does

@@ -20,7 +20,7 @@ import numpy as np
 
 from voodoo_cli import __version__
 from voodoo_cli.errors import ConfigError, InputError
-from voodoo_cli.settings_io import read_settings_file
+from voodoo_cli.settings_io import deep_merge, read_settings_file
 
 __all__ = [
     "ALL_SENSORS",
@@ -38,6 +38,13 @@ __all__ = [
 
 ALL_SENSORS = ("tof", "camera", "laser")  # the default selection and the header's sensor roles
 CONFIG_SECTIONS = ("tracker", "sensors", "calibration")
+# `--fixed-sizes`: the tracker settings that would otherwise resize the body model while tracking (the
+# config file and `--set` still go over them)
+FIXED_SIZES: dict[str, dict[str, Any]] = {
+    "init": {"scale_to_height": False},  # the body scaled to the height the first view measured
+    "proportions": {"trials": 0},  # the paired trials of other leg lengths
+    "girth": {"frames": 0},  # the girth read from the outline of the first well-fitted frames
+}
 
 
 @dataclass(frozen=True)
@@ -50,7 +57,9 @@ class TrackOptions:
     log has, absent ones skipped silently). `init` is `--init POSES_FILE[:FRAME]` as given.
     `start_s`/`end_s` are seconds from the log's first message. `calibrate` asks for shape
     calibration (docs/calibration.md: the limb sizes fitted to the person in the log's first seconds,
-    then the log tracked with them; settings in the config section "calibration"). `jobs` > 1 runs logs in a
+    then the log tracked with them; settings in the config section "calibration"). `fixed_sizes` tracks with
+    the body model's limb sizes as they are (`FIXED_SIZES`: no scaling to the measured height, no leg
+    proportion trials, no girth reading), for a `--body` measured from the person. `jobs` > 1 runs logs in a
     local process pool; `scheduler` (a Dask distributed address) runs them on a cluster instead.
     """
 
@@ -67,6 +76,7 @@ class TrackOptions:
     fixed_frame: str | None = None
     up: str | None = None
     calibrate: bool = False
+    fixed_sizes: bool = False
     force: bool = False
     jobs: int = 1
     scheduler: str | None = None
@@ -278,7 +288,12 @@ def resolve(options: TrackOptions) -> ResolvedRun:
     from voodoo_cli.tracking import load_settings
     from voodoo_cli.tracking.calibrate import load_calibration_settings
 
+    if options.fixed_sizes and options.calibrate:
+        raise ConfigError("--fixed-sizes and --calibrate exclude each other: one keeps the body model's sizes, "
+                          "the other fits them to the log")
     sections = _section_overrides(options)
+    if options.fixed_sizes:
+        sections["tracker"] = deep_merge(FIXED_SIZES, sections["tracker"])
     body = load_body_model(options.body)
     body_json = to_jsonable(body.to_json())
     try:

@@ -188,5 +188,6 @@ def run_header(
         "up": o.up,
         "init": None if run.init is None else {"path": run.init.path, "frame": run.init.frame},
         "calibrate": o.calibrate,
+        "fixed_sizes": o.fixed_sizes,
     }
     return header

@@ -48,8 +48,9 @@ def test_plan_covers_the_issue(matrix, quick):
                                                             "meredith_walk_across"}
     assert [label for label, _ in plan.fusion[:3]] == ["3D only", "2D only", "3D + 2D"]
     assert [run.sensors for _, run in plan.fusion[:3]] == ["tof", "camera", "tof,camera"]
-    for without, with_ in plan.calibration:
-        assert not without.calibrate and with_.calibrate
+    for fixed, without, with_ in plan.calibration:
+        assert fixed.fixed_sizes and not fixed.calibrate
+        assert not without.calibrate and not without.fixed_sizes and with_.calibrate and not with_.fixed_sizes
         assert abs(with_.log.height_m / 1.75 - 1) >= 0.1 - 1e-9
     for without, with_ in plan.laser:
         assert "laser" not in without.sensors and "laser" in with_.sensors

@@ -130,3 +130,42 @@ def test_a_calibration_that_keeps_the_height_scaled_body_tracks_as_without_it(sm
     assert kept.header["tracker_settings"]["girth"]["frames"] > 0
     assert kept.header["tracker_settings"]["proportions"]["trials"] > 0
     assert [f.record["joints"] for f in kept.frames] == [f.record["joints"] for f in own.frames]
+
+
+def test_fixed_sizes_keep_the_body_models_sizes_and_calibration_beats_them(small_person, tmp_path):
+    """`--fixed-sizes` (the real command): every frame has the body model's sizes, the header says so, and
+    the calibrated track of the small, thin person is better than it (measured 2026-12-24: 56.1 -> 18.4 mm;
+    the tracker's own size learning, without either flag: 13.9)."""
+    log, _, calibrated = small_person
+    done = subprocess.run(
+        [sys.executable, "-m", "voodoo_cli.cli", "track", str(log), "-o", str(tmp_path), "--fixed-sizes", "-q"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    fixed = tmp_path / "small.poses.jsonl"
+    sequence = read_pose_sequence(fixed)
+    header = sequence.header
+    assert header["run"]["fixed_sizes"] is True and header["calibration"] is None
+    settings = header["tracker_settings"]
+    assert settings["init"]["scale_to_height"] is False
+    assert settings["proportions"]["trials"] == 0 and settings["girth"]["frames"] == 0
+    model = body_from_json(header["body_model"], "<poses header>")
+    for line in fixed.read_text().splitlines()[1:]:
+        for name, limb in json.loads(line)["limbs"].items():
+            assert limb["length_m"] == pytest.approx(model.limb(name).length_m, abs=1e-6)
+            assert limb["bottom_radii_m"] == pytest.approx(list(model.limb(name).bottom_radii_m), abs=1e-6)
+    mean_fixed = float(np.nanmean(evaluate(fixed, log).errors_mm))
+    mean_calibrated = float(np.nanmean(evaluate(calibrated, log).errors_mm))
+    assert mean_calibrated < 0.8 * mean_fixed, (mean_fixed, mean_calibrated)
+
+
+def test_fixed_sizes_and_calibrate_exclude_each_other(tmp_path):
+    done = subprocess.run(
+        [sys.executable, "-m", "voodoo_cli.cli", "track", str(tmp_path / "none.mcap"), "-o", str(tmp_path),
+         "--fixed-sizes", "--calibrate"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert done.returncode == 4
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--fixed-sizes and --calibrate exclude each other" in lines[0]
+    assert not list(tmp_path.iterdir())
