@@ -265,15 +265,19 @@ def _track_resolved(
 
     def retrack_held(held: list[HeldFrame], body) -> list[HeldFrame]:
         backward = None
+        read: list = []  # the held frames as the backward pass read and built them, for the forward pass
         if refine.direction in ("backward", "both") and run.init is None:  # --init: a pose for the first frame
             with read_again() as frames:
                 backward = retrack_backward(held, body, run.tracker_settings, frames, build, make, clock,
-                                            refine.max_held_mb * 1e6)  # fmt: skip
+                                            refine.max_held_mb * 1e6, keep=read)  # fmt: skip
             if backward is not None and refine.direction == "backward":
                 return backward
-        with read_again() as frames:
-            forward = retrack(held, body, run.tracker_settings, frames, build, make,
-                              None if run.init is None else run.init.limb2fixed, clock)  # fmt: skip
+        if read:
+            forward = retrack(held, body, run.tracker_settings, (), build, make, None, clock, read=read)
+        else:
+            with read_again() as frames:
+                forward = retrack(held, body, run.tracker_settings, frames, build, make,
+                                  None if run.init is None else run.init.limb2fixed, clock)  # fmt: skip
         if backward is None:
             return forward
         return pick_facing_the_walk(forward, backward, body.root, tracker.up_fixed, run.tracker_settings.heading)

@@ -139,14 +139,16 @@ def _read_held(held: list[HeldFrame], frames: Iterable[Any], build: Callable[[An
 
 def retrack_backward(held: list[HeldFrame], body, settings, frames: Iterable[Any], build: Callable[[Any], Any],
                      make_tracker: Callable[[Any, Any, Any], Any], clock: Callable[[], float],
-                     max_bytes: float) -> list[HeldFrame] | None:  # fmt: skip
+                     max_bytes: float, keep: list | None = None) -> list[HeldFrame] | None:  # fmt: skip
     """`held` tracked again by a new tracker on `body` in reverse order, from the first tracker's fit of the
     last held frame (`held[-1].result.limb2fixed`), or None when it cannot be: the last held frame is lost,
     the log's `frames` read again do not reach it, or the held frames' measurements exceed `max_bytes`.
 
     The second tracker sees the stamps mirrored about the last held frame's (2 t_last - t: increasing) and
     `time_reversed`; the results carry the frames' own stamps and come back in the frames' order. Arguments
-    as `retrack`'s."""
+    as `retrack`'s. `keep`, a list, receives what was read and built, (frame, measurements, seconds) per
+    held frame in order, for `retrack`'s `read` (the forward pass then needs no reading of its own); it
+    stays empty when the reading stopped at `max_bytes` or did not happen."""
     if not held or held[-1].result.status != "tracking":
         return None
     todo: list[tuple[Any, Any, float]] = []
@@ -156,6 +158,8 @@ def retrack_backward(held: list[HeldFrame], body, settings, frames: Iterable[Any
         size += measurements_nbytes(item[1])
         if size > max_bytes:
             return None
+    if keep is not None:
+        keep.extend(todo)
     if not todo or todo[-1][0].index != held[-1].index:
         return None
     t_last = int(todo[-1][0].stamp_ns)
@@ -241,19 +245,21 @@ def pick_facing_the_walk(forward: list[HeldFrame], backward: list[HeldFrame], ro
 
 def retrack(held: list[HeldFrame], body, settings, frames: Iterable[Any], build: Callable[[Any], Any],
             make_tracker: Callable[[Any, Any, Any], Any], init: dict | None,
-            clock: Callable[[], float]) -> list[HeldFrame]:  # fmt: skip
+            clock: Callable[[], float], read: list | None = None) -> list[HeldFrame]:  # fmt: skip
     """`held` with each frame tracked again by a new tracker on `body`, from the log's `frames` read again.
 
     `settings` are the run's tracker settings; the second tracker runs them without proportion trials,
     girth reading, height scaling or refining (the sizes are `body`'s). `build(frame)` makes a frame's
     measurements, `make_tracker(body, settings, up_fixed)` the tracker; `init` (limb2fixed per limb, the
     run's `--init`) starts the first frame. A held frame the second reading does not reach (a log that
-    now ends sooner) keeps its first fit."""
+    now ends sooner) keeps its first fit. `read` (from `retrack_backward`'s `keep`: the held frames read
+    and built already) replaces `frames` and `build`."""
     second = _second_settings(settings)
     first = held[0].index
     tracker = None
     again: dict[int, HeldFrame] = {}
-    for frame, measurements, s_measurements in _read_held(held, frames, build, clock):
+    items = read if read is not None else _read_held(held, frames, build, clock)
+    for frame, measurements, s_measurements in items:
         if tracker is None:
             tracker = make_tracker(body, second, frame.up_fixed)
         result = tracker.track(frame.stamp_ns, measurements, init=init if frame.index == first else None)

@@ -239,6 +239,31 @@ def test_retrack_backward_declines_where_it_cannot_start_or_hold_the_frames():
     assert retrack_backward(held, *args, fits, build, make, lambda: 0.0, 3 * one_frame) is not None
 
 
+def test_the_forward_pass_takes_the_frames_the_backward_pass_read():
+    """With `keep` the backward pass hands on what it read and built; `retrack` with `read` tracks those
+    frames without reading or building any (the log is read again once, not twice, refined both ways)."""
+    held = _held_for_backward([2, 3, 4])
+    made, built, make, build = _recording(_ReversedTracker)
+    kept: list = []
+    retrack_backward(held, _Body(0.48), _Settings(), iter(_frames(range(1, 9))), build, make, lambda: 0.0, 1e9,
+                     keep=kept)  # fmt: skip
+    assert [frame.index for frame, _, _ in kept] == [2, 3, 4] and built == [2, 3, 4]
+
+    def no_build(frame):
+        raise AssertionError("built again")
+
+    out = retrack(held, _Body(0.48), _Settings(), iter(()), no_build, make, None, lambda: 0.0, read=kept)
+    assert built == [2, 3, 4] and [h.index for h in out] == [2, 3, 4]
+    forward = made[-1].calls
+    assert [stamp for stamp, _, _ in forward] == [200, 300, 400]  # in order, at their own stamps
+    # over the memory budget nothing is kept, and the forward pass reads the log itself
+    over: list = []
+    one_frame = measurements_nbytes(_measurements())
+    assert retrack_backward(held, _Body(0.48), _Settings(), iter(_frames(range(9))), build, make, lambda: 0.0,
+                            2.5 * one_frame, keep=over) is None  # fmt: skip
+    assert over == []
+
+
 def _walker(xs_m, facing_x, tag):
     """Held frames at 15 Hz whose torso stands at x = xs_m (F,) facing +x (1) or -x (-1) per frame."""
     out = []
