@@ -38,13 +38,6 @@ __all__ = [
 
 ALL_SENSORS = ("tof", "camera", "laser")  # the default selection and the header's sensor roles
 CONFIG_SECTIONS = ("tracker", "sensors", "calibration")
-# `--fixed-sizes`: the tracker settings that would otherwise resize the body model while tracking (the
-# config file and `--set` still go over them)
-FIXED_SIZES: dict[str, dict[str, Any]] = {
-    "init": {"scale_to_height": False},  # the body scaled to the height the first view measured
-    "proportions": {"trials": 0},  # the paired trials of other leg lengths
-    "girth": {"frames": 0},  # the girth read from the outline of the first well-fitted frames
-}
 
 
 @dataclass(frozen=True)
@@ -59,7 +52,8 @@ class TrackOptions:
     calibration (docs/calibration.md: the limb sizes fitted to the person in the log's first seconds,
     then the log tracked with them; settings in the config section "calibration"). `fixed_sizes` tracks with
     the body model's limb sizes as they are (`FIXED_SIZES`: no scaling to the measured height, no leg
-    proportion trials, no girth reading), for a `--body` measured from the person. `jobs` > 1 runs logs in a
+    proportion trials, no girth reading; the config file and `--set` still go over them), for a `--body`
+    measured from the person. `jobs` > 1 runs logs in a
     local process pool; `scheduler` (a Dask distributed address) runs them on a cluster instead.
     """
 
@@ -287,13 +281,14 @@ def resolve(options: TrackOptions) -> ResolvedRun:
     from voodoo_cli.sensors import load_sensor_settings
     from voodoo_cli.tracking import load_settings
     from voodoo_cli.tracking.calibrate import load_calibration_settings
+    from voodoo_cli.tracking.settings import FIXED_SIZES
 
     if options.fixed_sizes and options.calibrate:
         raise ConfigError("--fixed-sizes and --calibrate exclude each other: one keeps the body model's sizes, "
                           "the other fits them to the log")
     sections = _section_overrides(options)
     if options.fixed_sizes:
-        sections["tracker"] = deep_merge(FIXED_SIZES, sections["tracker"])
+        sections["tracker"] = deep_merge(deep_merge({}, FIXED_SIZES), sections["tracker"])
     body = load_body_model(options.body)
     body_json = to_jsonable(body.to_json())
     try:

@@ -40,6 +40,8 @@ from typing import Any
 
 import numpy as np
 
+from voodoo_cli.tracking.settings import FIXED_SIZES
+
 __all__ = [
     "HeldFrame", "StartRefiner", "measurements_nbytes", "pick_facing_the_walk", "retrack", "retrack_backward",
     "shapes_differ",
@@ -111,15 +113,12 @@ class StartRefiner:
 
 def measurements_nbytes(measurements) -> int:
     """Bytes of a frame's measurements' arrays (what holding it in memory costs)."""
-    if not dataclasses.is_dataclass(measurements):
-        return int(sum(getattr(v, "nbytes", 0) for v in vars(measurements).values()))
-    return int(sum(getattr(getattr(measurements, f.name), "nbytes", 0) for f in dataclasses.fields(measurements)))
+    return int(sum(getattr(v, "nbytes", 0) for v in vars(measurements).values()))
 
 
 def _second_settings(settings):
     """The second tracker's settings: the body's sizes are the settled body's, nothing searched again."""
-    return settings.replace({"proportions.trials": 0, "girth.frames": 0, "init.scale_to_height": False,
-                             "refine.enabled": False})  # fmt: skip
+    return settings.replace({**FIXED_SIZES, "refine.enabled": False})
 
 
 def _read_held(held: list[HeldFrame], frames: Iterable[Any], build: Callable[[Any], Any],

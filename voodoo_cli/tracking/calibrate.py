@@ -45,7 +45,7 @@ from voodoo_cli.tracking.calibrate_fit import (
     fit_group,
     silhouette_width_ratio,
 )
-from voodoo_cli.tracking.settings import TrackerSettings
+from voodoo_cli.tracking.settings import FIXED_SIZES, TrackerSettings
 from voodoo_cli.validation import validate
 
 __all__ = [
@@ -435,7 +435,7 @@ def calibrate(
     # of the window and of the log
     run_settings = tracker_settings
     tracker_settings = tracker_settings.replace({"proportions.trials": 0, "girth.frames": 0})
-    fixed_settings = tracker_settings.replace({"init.scale_to_height": False})
+    fixed_settings = tracker_settings.replace(FIXED_SIZES)
     base_report: dict[str, Any] = {
         "method": METHOD,
         "settings": settings.to_json(),

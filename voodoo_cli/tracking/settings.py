@@ -15,9 +15,13 @@ from voodoo_cli.errors import ConfigError
 from voodoo_cli.settings_io import deep_merge, read_settings_file, shipped_document
 from voodoo_cli.validation import validate
 
-__all__ = ["TrackerSettings", "load_settings", "settings_from_json"]
+__all__ = ["FIXED_SIZES", "TrackerSettings", "load_settings", "settings_from_json"]
 
 FORMAT = "voodoo-tracker-settings"
+# the settings by which the tracker resizes the body while it tracks, each off (dotted keys, for
+# `TrackerSettings.replace` and the loaders' overrides): the scaling to the height the first view measured,
+# the paired trials of other leg lengths, the girth read from the first well-fitted frames' outlines
+FIXED_SIZES: dict[str, Any] = {"init.scale_to_height": False, "proportions.trials": 0, "girth.frames": 0}
 
 
 @dataclass(frozen=True)
