@@ -3,7 +3,7 @@
     python benchmarks/bench_track.py                      # sample_logs/*.mcap
     python benchmarks/bench_track.py my.mcap --repeat 3   # other logs; best of 3 runs
 
-Every log is tracked fourteen times in the same process: the baseline (ToF only, `--sensors tof`), all
+Every log is tracked fifteen times in the same process: the baseline (ToF only, `--sensors tof`), all
 sensors at the paper's at most 6 ICP steps a frame (`--set tracker.icp.max_steps=6`; the default is 20),
 all sensors without the limb search (`--set tracker.search.min_unexplained=0`), all sensors without the
 proportion trials of the first seconds (`--set tracker.proportions.trials=0`; 20 frames fitted twice with
@@ -16,7 +16,9 @@ as fitted (`--set tracker.smoothing.sigma_s=0`), all sensors with the recorded d
 sensors.depth.range_median.enabled=false`), all sensors with the first frames' fits kept (`--set
 tracker.refine.enabled=false`: nothing is tracked again; on a log whose body changes, the first 27 or so
 frames are tracked twice with it), all sensors with the start refined forwards only (`--set
-tracker.refine.direction=forward`: one pass over those frames, not two) and all sensors (the default). The
+tracker.refine.direction=forward`: one pass over those frames, not two), all sensors with the ensemble
+(`--ensemble`: three trackers on the same measurements, each frame written from the best; the stage
+figures are the written member's) and all sensors (the default). The
 figures are ratios against the baseline of the same run, so they compare across machines; absolute
 frames per second are printed too. Per-stage figures are medians over the frames of
 the timing CSV the run wrote (milliseconds per frame), and per ICP step from the steps CSV. The limb
@@ -48,6 +50,7 @@ VARIANTS = {
     "all, no range median": {"overrides": (("sensors.depth.range_median.enabled", "false"),)},
     "all, first fits kept": {"overrides": (("tracker.refine.enabled", "false"),)},
     "all, start refined forwards only": {"overrides": (("tracker.refine.direction", "forward"),)},
+    "all, ensemble": {"ensemble": True},
     "all sensors": {},
 }
 BASELINE = "tof only (baseline)"

@@ -129,17 +129,19 @@ class RunSpec:
     init_from: RunSpec | None = None  # start from frame 0 of that run's poses (`voodoo track --init`)
     in_view_only: bool = False  # track only the longest stretch with the person in view (--start/--end)
     fixed_sizes: bool = False  # `voodoo track --fixed-sizes`: the body model's sizes, none learned
+    ensemble: bool = False  # `voodoo track --ensemble`: several trackers, each frame from the best
 
     @property
     def tag(self) -> str:
         tag = (self.sensors or "default").replace(",", "+") + ("-calibrate" if self.calibrate else "")
         tag += ("-inview" if self.in_view_only else "") + ("-fixed-sizes" if self.fixed_sizes else "")
+        tag += "-ensemble" if self.ensemble else ""
         return tag + (f"-init-{self.init_from.tag}" if self.init_from else "")
 
     @property
-    def key(self) -> tuple[str, str, bool, str, bool, bool]:
+    def key(self) -> tuple[str, str, bool, str, bool, bool, bool]:
         return (self.log.name, self.sensors or "", self.calibrate, self.init_from.tag if self.init_from else "",
-                self.in_view_only, self.fixed_sizes)
+                self.in_view_only, self.fixed_sizes, self.ensemble)
 
 
 @dataclass
@@ -184,8 +186,8 @@ def _subject_log(motion: str, variant: str, subject: tuple[float, float, float, 
                    yaw_deg=ALL_MOTIONS[motion][1] + yaw_offset, seed=seed, duration_s=duration_s)
 
 
-def build_plan(*, quick: bool, sensors: str | None, calibrate: bool, with_bvh: bool) -> Plan:
-    """Every log and run of the matrix. `sensors`/`calibrate` apply to the accuracy table's runs."""
+def build_plan(*, quick: bool, sensors: str | None, calibrate: bool, with_bvh: bool, ensemble: bool = False) -> Plan:
+    """Every log and run of the matrix. `sensors`/`calibrate`/`ensemble` apply to the accuracy table's runs."""
     plan = Plan()
     seed = 100
     if quick:
@@ -206,10 +208,12 @@ def build_plan(*, quick: bool, sensors: str | None, calibrate: bool, with_bvh: b
         # The walks across start and end out of view (3-6.5 m across a view 2.2 m wide at 2.8 m): their
         # runs track the longest stretch with the person in view; the whole logs are tracked too, for
         # what the tracker does while nobody is there
-        run = RunSpec(log, sensors=sensors or ALL_SENSORS, calibrate=calibrate, in_view_only=log.across)
+        run = RunSpec(log, sensors=sensors or ALL_SENSORS, calibrate=calibrate, in_view_only=log.across,
+                      ensemble=ensemble)  # fmt: skip
         if log.across:
             plan.across.append(run)
-            plan.whole.append((RunSpec(log, sensors=sensors or ALL_SENSORS, calibrate=calibrate), run))
+            plan.whole.append((RunSpec(log, sensors=sensors or ALL_SENSORS, calibrate=calibrate, ensemble=ensemble),
+                               run))  # fmt: skip
         else:
             plan.accuracy.append(run)
 
@@ -408,6 +412,8 @@ def _track_and_eval(run: RunSpec, log_path: Path, out: Path, work: Path) -> dict
         args.append("--calibrate")
     if run.fixed_sizes:
         args.append("--fixed-sizes")
+    if run.ensemble:
+        args.append("--ensemble")
     if run.init_from is not None:
         args += ["--init", f"{_out_dir(run.init_from, work) / (log_path.stem + '.poses.jsonl')}:0"]
     if run.in_view_only:
@@ -793,6 +799,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--tables", default=",".join(TABLES), help=f"comma separated, of {', '.join(TABLES)}")
     parser.add_argument("--sensors", default=None, help=f"sensor set of the accuracy runs (default {ALL_SENSORS})")
     parser.add_argument("--calibrate", action="store_true", help="track the accuracy runs with --calibrate")
+    parser.add_argument("--ensemble", action="store_true", help="track the accuracy runs with --ensemble")
     parser.add_argument("--fresh", action="store_true", help="regenerate the logs even when unchanged")
     parser.add_argument("--reuse-tracks", action="store_true",
                         help="take the saved results of earlier successful runs instead of tracking again")
@@ -807,7 +814,8 @@ def main(argv: list[str] | None = None) -> int:
     with_bvh = BVH_DIR.is_dir()
     if not with_bvh:
         print(f"note: {BVH_DIR} not found: the motion-capture logs are left out", flush=True)
-    plan = build_plan(quick=args.quick, sensors=args.sensors, calibrate=args.calibrate, with_bvh=with_bvh)
+    plan = build_plan(quick=args.quick, sensors=args.sensors, calibrate=args.calibrate, with_bvh=with_bvh,
+                      ensemble=args.ensemble)  # fmt: skip
     out = args.out or REPO / "evaluation" / "results" / ("quick" if args.quick else "")
     work = args.work / ("quick" if args.quick else "full")
     runs = plan.runs(tables)

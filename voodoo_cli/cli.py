@@ -171,10 +171,13 @@ def simulate_command(output: Path, bvh_path: Path | None, tof_resolution: str, e
 @click.option("--fixed-sizes", is_flag=True,
               help="Keep the body model's limb sizes: no scaling to the person's height, no proportion trials, "
                    "no girth reading (for a --body measured from the person).")
+@click.option("--ensemble", is_flag=True,
+              help="Track with several trackers at once (tracker.ensemble.members) and write each frame from the "
+                   "one that explains the data best: fewer wrong turns, about one tracking time per member.")
 @click.option("--force", is_flag=True, help="Re-track logs whose outputs are already complete.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar, no summary lines (warnings and errors still).")
 def track(logs, out_dir, body, config, overrides, sensors, init, start_s, end_s, tof_topic, camera_topic,
-          laser_topic, fixed_frame, up, jobs, scheduler, calibrate, fixed_sizes, force, quiet) -> int:
+          laser_topic, fixed_frame, up, jobs, scheduler, calibrate, fixed_sizes, ensemble, force, quiet) -> int:
     """Track the person in each LOG: write poses and timing reports to -o.
 
     \b
@@ -195,8 +198,8 @@ def track(logs, out_dir, body, config, overrides, sensors, init, start_s, end_s,
     options = TrackOptions(
         body=body, config=config, overrides=parse_overrides(overrides), sensors=parse_sensors(sensors), init=init,
         start_s=start_s, end_s=end_s, tof_topic=tof_topic, camera_topic=camera_topic, laser_topic=laser_topic,
-        fixed_frame=fixed_frame, up=up, calibrate=calibrate, fixed_sizes=fixed_sizes, force=force, jobs=jobs,
-        scheduler=scheduler,
+        fixed_frame=fixed_frame, up=up, calibrate=calibrate, fixed_sizes=fixed_sizes, ensemble=ensemble, force=force,
+        jobs=jobs, scheduler=scheduler,
     )
     progress = ConsoleProgress(show_bar=terminal_is_interactive(), quiet=quiet)
     exit_on_sigterm()  # a terminated run removes its partial files like Ctrl-C does

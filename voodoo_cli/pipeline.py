@@ -32,6 +32,7 @@ from typing import Any, Protocol
 
 from voodoo_cli.errors import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_OK, InputError, LogFormatError, VoodooError
 from voodoo_cli.pipeline_config import ALL_SENSORS, ResolvedRun, TrackOptions, header_roles, resolve
+from voodoo_cli.pipeline_ensemble import FrameMerger, member_settings
 from voodoo_cli.pipeline_outputs import (
     LogOutputs,
     OutputPaths,
@@ -40,7 +41,14 @@ from voodoo_cli.pipeline_outputs import (
     outputs_complete,
     run_header,
 )
-from voodoo_cli.pipeline_refine import HeldFrame, StartRefiner, pick_facing_the_walk, retrack, retrack_backward
+from voodoo_cli.pipeline_refine import (
+    HeldFrame,
+    StartRefiner,
+    counts_of,
+    pick_facing_the_walk,
+    retrack,
+    retrack_backward,
+)
 
 __all__ = [
     "LogReport",
@@ -82,6 +90,7 @@ class LogReport:
     tracked_frames: int = 0
     mean_icp_steps: float = 0.0
     refined_frames: int = 0
+    ensemble_picks: tuple[int, ...] = ()  # frames written from each tracker of an ensemble (empty: one tracker)
     seconds: float = 0.0
     poses_path: str | None = None
     outputs: tuple[str, ...] = ()
@@ -113,6 +122,9 @@ class LogReport:
         )
         if self.refined_frames:
             text += f" (first {self.refined_frames} frames tracked again with the settled body)"
+        if self.ensemble_picks:
+            picks = "/".join(map(str, self.ensemble_picks))
+            text += f" (ensemble of {len(self.ensemble_picks)}: frames from each {picks})"
         return text + (" (log truncated)" if self.status == "truncated" else "")
 
 
@@ -144,6 +156,16 @@ def _make_tracker(body, settings, up_fixed, clock: Callable[[], float]):
     from voodoo_cli.tracking import Tracker
 
     return Tracker(body, settings, up_fixed=up_fixed, clock=clock)
+
+
+class _Member:
+    """One tracker of the run (of the ensemble's members, pipeline_ensemble.py): its settings, the tracker
+    (made at the first frame, which tells the up direction) and its start refiner."""
+
+    def __init__(self, settings) -> None:
+        self.settings = settings
+        self.tracker = None
+        self.refiner = StartRefiner(settings.refine.enabled, settings.refine.max_frames)
 
 
 def _sensors_used(reader, fused: frozenset[str]) -> dict[str, str | None]:
@@ -245,8 +267,9 @@ def _track_resolved(
 
     stopped: list[InputError] = []
     outputs: LogOutputs | None = None
-    refine = run.tracker_settings.refine
-    refiner = StartRefiner(refine.enabled, refine.max_frames)  # the first frames, written once the body settles
+    # one member per tracker of the ensemble (pipeline_ensemble.py); without one, the run's tracker alone
+    members = [_Member(settings) for settings in member_settings(run.tracker_settings)]
+    merger = FrameMerger(len(members))
 
     @contextlib.contextmanager
     def read_again():
@@ -263,33 +286,43 @@ def _track_resolved(
     def make(body, settings, up_fixed):
         return _make_tracker(body, settings, up_fixed, clock)
 
-    def retrack_held(held: list[HeldFrame], body) -> list[HeldFrame]:
-        backward = None
-        read: list = []  # the held frames as the backward pass read and built them, for the forward pass
-        if refine.direction in ("backward", "both") and run.init is None:  # --init: a pose for the first frame
-            with read_again() as frames:
-                backward = retrack_backward(held, body, run.tracker_settings, frames, build, make, clock,
-                                            refine.max_held_mb * 1e6, keep=read)  # fmt: skip
-            if backward is not None and refine.direction == "backward":
-                return backward
-        if read:
-            forward = retrack(held, body, run.tracker_settings, (), build, make, None, clock, read=read)
-        else:
-            with read_again() as frames:
-                forward = retrack(held, body, run.tracker_settings, frames, build, make,
-                                  None if run.init is None else run.init.limb2fixed, clock)  # fmt: skip
-        if backward is None:
-            return forward
-        return pick_facing_the_walk(forward, backward, body.root, tracker.up_fixed, run.tracker_settings.heading)
+    def retrack_held(member: _Member) -> Callable[[list[HeldFrame], Any], list[HeldFrame]]:
+        settings = member.settings
 
-    def write_released(tracker) -> None:
-        for h in refiner.release(tracker.body, retrack_held):
+        def again(held: list[HeldFrame], body) -> list[HeldFrame]:
+            backward = None
+            read: list = []  # the held frames as the backward pass read and built them, for the forward pass
+            # (not with --init: a pose for the first frame)
+            if settings.refine.direction in ("backward", "both") and run.init is None:
+                with read_again() as frames:
+                    backward = retrack_backward(held, body, settings, frames, build, make, clock,
+                                                settings.refine.max_held_mb * 1e6, keep=read)  # fmt: skip
+                if backward is not None and settings.refine.direction == "backward":
+                    return backward
+            if read:
+                forward = retrack(held, body, settings, (), build, make, None, clock, read=read)
+            else:
+                with read_again() as frames:
+                    forward = retrack(held, body, settings, frames, build, make,
+                                      None if run.init is None else run.init.limb2fixed, clock)  # fmt: skip
+            if backward is None:
+                return forward
+            return pick_facing_the_walk(forward, backward, body.root, member.tracker.up_fixed, settings.heading)
+
+        return again
+
+    def release(k: int) -> None:
+        member = members[k]
+        for h in member.refiner.release(member.tracker.body, retrack_held(member)):
+            merger.finished(k, h)
+
+    def write_ready() -> None:
+        for h in merger.ready():
             outputs.write(h.index, h.result, h.counts, h.s_measurements)
 
     with contextlib.ExitStack() as stack:
         if hasattr(reader, "close"):
             stack.callback(reader.close)
-        tracker = None
         read = 0  # frames read (the first starts from --init)
         for frame in _frames_safely(reader, stopped):
             if outputs is None:
@@ -300,7 +333,8 @@ def _track_resolved(
                     )
                 header = run_header(run, log, fixed, sensors_used, sha, calibration)
                 outputs = stack.enter_context(LogOutputs(paths, header, run.tracker_settings.smoothing))
-                tracker = _make_tracker(run.body, run.tracker_settings, frame.up_fixed, clock)
+                for member in members:
+                    member.tracker = _make_tracker(run.body, member.settings, frame.up_fixed, clock)
             t0 = clock()
             measurements = _build_measurements(frame, run.sensor_settings, fused)
             s_measurements = clock() - t0
@@ -308,17 +342,24 @@ def _track_resolved(
             if run.init is not None and read == 0:
                 init = run.init.limb2fixed
             read += 1
-            result = tracker.track(frame.stamp_ns, measurements, init=init)
-            if refiner.holding:
-                refiner.hold(frame.index, frame.stamp_ns, result, measurements, s_measurements)
-                if refiner.due(tracker):
-                    write_released(tracker)
-            else:
-                outputs.write(frame.index, result, measurements, s_measurements)
+            merger.read(frame.index)
+            for k, member in enumerate(members):
+                result = member.tracker.track(frame.stamp_ns, measurements, init=init)
+                if member.refiner.holding:
+                    member.refiner.hold(frame.index, frame.stamp_ns, result, measurements, s_measurements)
+                    if member.refiner.due(member.tracker):
+                        release(k)
+                else:
+                    merger.finished(k, HeldFrame(frame.index, int(frame.stamp_ns), result, counts_of(measurements),
+                                                 float(s_measurements)))  # fmt: skip
+            write_ready()
             if progress is not None and hasattr(progress, "frame_done"):
                 progress.frame_done(str(log))
-        if refiner.holding and tracker is not None:  # the log ended before the body settled
-            write_released(tracker)
+        for k, member in enumerate(members):
+            if member.refiner.holding and member.tracker is not None:  # the log ended before the body settled
+                release(k)
+        if outputs is not None:
+            write_ready()
     seconds = clock() - started
 
     problems = [p for p in getattr(reader, "problems", ())]
@@ -339,7 +380,8 @@ def _track_resolved(
         frames=outputs.frames,
         tracked_frames=outputs.tracked,
         mean_icp_steps=outputs.icp_steps / outputs.frames if outputs.frames else 0.0,
-        refined_frames=refiner.refined,
+        refined_frames=members[0].refiner.refined,
+        ensemble_picks=tuple(merger.picked) if len(members) > 1 else (),
         seconds=seconds,
         poses_path=str(paths.poses),
         outputs=tuple(str(p) for p in paths.all()),

@@ -53,8 +53,9 @@ class TrackOptions:
     then the log tracked with them; settings in the config section "calibration"). `fixed_sizes` tracks with
     the body model's limb sizes as they are (`FIXED_SIZES`: no scaling to the measured height, no leg
     proportion trials, no girth reading; the config file and `--set` still go over them), for a `--body`
-    measured from the person. `jobs` > 1 runs logs in a
-    local process pool; `scheduler` (a Dask distributed address) runs them on a cluster instead.
+    measured from the person. `ensemble` tracks with the settings' ensemble (`tracker.ensemble.enabled`:
+    several trackers, each frame from the best, pipeline_ensemble.py; `--set` still goes over it). `jobs` > 1
+    runs logs in a local process pool; `scheduler` (a Dask distributed address) runs them on a cluster instead.
     """
 
     body: Path | None = None
@@ -71,6 +72,7 @@ class TrackOptions:
     up: str | None = None
     calibrate: bool = False
     fixed_sizes: bool = False
+    ensemble: bool = False
     force: bool = False
     jobs: int = 1
     scheduler: str | None = None
@@ -289,6 +291,8 @@ def resolve(options: TrackOptions) -> ResolvedRun:
     sections = _section_overrides(options)
     if options.fixed_sizes:
         sections["tracker"] = deep_merge(deep_merge({}, FIXED_SIZES), sections["tracker"])
+    if options.ensemble:
+        sections["tracker"] = deep_merge({"ensemble": {"enabled": True}}, sections["tracker"])
     body = load_body_model(options.body)
     body_json = to_jsonable(body.to_json())
     try:

@@ -189,5 +189,6 @@ def run_header(
         "init": None if run.init is None else {"path": run.init.path, "frame": run.init.frame},
         "calibrate": o.calibrate,
         "fixed_sizes": o.fixed_sizes,
+        "ensemble": o.ensemble,
     }
     return header

@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib.util
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
@@ -63,6 +64,19 @@ def test_plan_covers_the_issue(matrix, quick):
     # every run's log is planned; the 2D-only run starts from the fused run, which is planned too
     keys = {r.key for r in plan.runs(matrix.TABLES)}
     assert all(r.init_from.key in keys for r in plan.runs(matrix.TABLES) if r.init_from)
+
+
+def test_the_ensemble_option_reaches_the_accuracy_runs_only(matrix, monkeypatch, tmp_path):
+    plan = matrix.build_plan(quick=True, sensors=None, calibrate=False, with_bvh=True, ensemble=True)
+    assert plan.accuracy and all(run.ensemble and run.tag.endswith("-ensemble") for run in plan.accuracy)
+    assert not any(run.ensemble for _, run in plan.fusion) and not any(r.ensemble for r in plan.recovery)
+    plain = matrix.build_plan(quick=True, sensors=None, calibrate=False, with_bvh=True)
+    assert {r.key for r in plain.accuracy}.isdisjoint(r.key for r in plan.accuracy)  # saved apart
+    seen = []
+    failed = SimpleNamespace(returncode=1, stderr="stop here", stdout="")
+    monkeypatch.setattr(matrix, "_run", lambda args, lines: seen.append(args) or failed)
+    result = matrix._track_and_eval(plan.accuracy[0], tmp_path / "x.mcap", tmp_path / "out", tmp_path)
+    assert "--ensemble" in seen[0] and "stop here" in result["error"]
 
 
 def test_simulate_arguments(matrix):

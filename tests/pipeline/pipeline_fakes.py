@@ -7,6 +7,7 @@ worker sees them too.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,7 +17,7 @@ import numpy as np
 from voodoo_cli.errors import LogFormatError, NoSensorDataError
 from voodoo_cli.ingest.types import DepthObservation, Frame, LogInventory, Problem, SensorSource
 from voodoo_cli.sensors.types import Measurements
-from voodoo_cli.tracking.settings import Refine, Smoothing
+from voodoo_cli.tracking.settings import Ensemble, Refine, Smoothing
 from voodoo_cli.tracking.types import STAGES, STEP_STAGES, FrameResult, FrameTiming, StepTiming
 
 LIMBS = ("torso", "head")
@@ -56,9 +57,20 @@ class FakeTrackerSettings:
     extra: dict = field(default_factory=dict)
     smoothing: Smoothing = field(default_factory=Smoothing)  # off: the fake frames are written as tracked
     refine: Refine = field(default_factory=Refine)  # off: the fake frames are written as they come
+    ensemble: Ensemble = field(default_factory=Ensemble)  # off: one tracker
 
     def to_json(self):
         return {"max_icp_steps": self.max_icp_steps, **self.extra}
+
+    def replace(self, overrides):
+        """As `TrackerSettings.replace`, for the keys the fakes know: "ensemble.enabled", else `extra`."""
+        extra, ensemble = dict(self.extra), self.ensemble
+        for key, value in overrides.items():
+            if key == "ensemble.enabled":
+                ensemble = Ensemble(bool(value), ensemble.members)
+            else:
+                extra[key] = value
+        return dataclasses.replace(self, extra=extra, ensemble=ensemble)
 
 
 def fake_load_body_model(path=None):
@@ -67,12 +79,13 @@ def fake_load_body_model(path=None):
 
 def fake_load_settings(path=None, overrides=None):
     overrides = dict(overrides or {})
+    ensemble = Ensemble(**overrides.pop("ensemble", {}))
     steps = int(overrides.pop("max_icp_steps", 3))
     if steps < 1:
         from voodoo_cli.errors import ConfigError
 
         raise ConfigError(f"at /max_icp_steps: {steps} is less than the minimum of 1")
-    return FakeTrackerSettings(max_icp_steps=steps, extra=overrides)
+    return FakeTrackerSettings(max_icp_steps=steps, extra=overrides, ensemble=ensemble)
 
 
 class CrashInTheMiddle(RuntimeError):
@@ -150,7 +163,10 @@ class FakeTracker:
         self.init_seen.append(init is not None)
         steps = self.settings.max_icp_steps
         T = np.eye(4)
-        T[:3, 3] = [0.1 * self.frames, 0.0, 1.0]
+        # (an ensemble's member says in its settings where it puts the model and how well each frame fits)
+        T[:3, 3] = [0.1 * self.frames, float(self.settings.extra.get("y_m", 0.0)), 1.0]
+        residuals = self.settings.extra.get("residuals_m")
+        residual = 0.01 if residuals is None else residuals[self.frames]
         self.frames += 1
         step_rows = tuple(
             StepTiming(step=s, n_measurements=measurements.n_points, n_measured_correspondences=measurements.n_points,
@@ -162,7 +178,7 @@ class FakeTracker:
         seconds["total"] = 2e-3
         return FrameResult(
             stamp_ns=stamp_ns, status="lost" if self.frames == 2 else "tracking", icp_steps=steps,
-            residual_m=0.01, inlier_ratio=0.9,
+            residual_m=residual, inlier_ratio=0.9,
             limb2fixed={n: T for n in LIMBS},
             shapes={n: (np.array([0.1, 0.1]), np.array([0.1, 0.1]), 0.5) for n in LIMBS},
             joints_xyz={j: T[:3, 3] for j in JOINTS},

@@ -1,6 +1,7 @@
-"""Swing limits of the hips (`joint_limits.limit_swings`) and bend limits of the elbows
-(`joint_limits.limit_bends`): seeded property tests on random poses, the upper arm's roll, and the
-tracker's frame start after a forearm bent backwards."""
+"""Swing limits of the hips (`joint_limits.limit_swings`), bend limits of the elbows
+(`joint_limits.limit_bends`) and gap limits of the joints (`joint_limits.limit_gaps`): seeded property tests
+on random poses, the upper arm's roll, the tracker's frame start after a forearm bent backwards, and an arm
+slid down the body."""
 
 from __future__ import annotations
 
@@ -9,12 +10,15 @@ import pytest
 from scipy.spatial.transform import Rotation
 from tracking_synth import facing_camera, measurements, pose_body, render
 
+from voodoo_cli.errors import ConfigError
 from voodoo_cli.model import load_body_model
 from voodoo_cli.tracking.joint_limits import (
     BendLimits,
+    GapLimits,
     SwingLimits,
     bend_forward,
     limit_bends,
+    limit_gaps,
     limit_swings,
     swing_angles,
 )
@@ -234,3 +238,52 @@ def test_a_bend_limit_on_a_joint_of_the_root_limb_is_refused(human, tmp_path):
     path.write_text(json.dumps(doc))
     with pytest.raises(ConfigError, match=r"l_shoulder.*bend_back_max_rad.*root"):
         load_body_model(path)
+
+
+# --- the gap limit (joints.max_gap_m) ------------------------------------------------------------------
+
+
+def _gaps(T, limits):
+    on_parent = np.einsum("gij,gj->gi", T[limits.parent], limits.joint_parent)[:, :3]
+    on_child = np.einsum("gij,gj->gi", T[limits.child], limits.joint_child)[:, :3]
+    return np.linalg.norm(on_parent - on_child, axis=1)
+
+
+def test_an_arm_slid_down_the_body_comes_back_with_its_forearm(human):
+    arms = ("l_upper_arm", "l_lower_arm")
+    limits = GapLimits.of(human, 0.09, arms)
+    names = human.limb_names
+    T = np.stack([human.rest_limb2body()[n] for n in names])
+    assert np.all(_gaps(T, limits) < 1e-9)  # the rest pose is joined up
+    arm = [names.index(n) for n in arms]
+    T[arm, 2, 3] -= 0.25  # the whole arm 25 cm down the body (a hidden arm holding the thigh's points)
+    before = T.copy()
+    limit_gaps(T, limits)
+    gaps = dict(zip([names[c] for c in limits.child], _gaps(T, limits)))
+    assert gaps["l_upper_arm"] == pytest.approx(0.09) and gaps["l_lower_arm"] < 1e-9  # it came back whole
+    np.testing.assert_allclose(T[:, :3, :3], before[:, :3, :3])  # nothing turned
+    others = [i for i in range(len(names)) if i not in arm]
+    np.testing.assert_array_equal(T[others], before[others])
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_random_gaps_end_within_the_limit_and_small_ones_are_left_alone(human, seed):
+    rng = np.random.default_rng(seed)
+    limits = GapLimits.of(human, 0.05)  # every limb with a parent
+    T = np.stack([human.rest_limb2body()[n] for n in human.limb_names])
+    T[:, :3, :3] = Rotation.random(len(T), random_state=seed).as_matrix()
+    T[:, :3, 3] += rng.normal(scale=0.1, size=(len(T), 3))
+    before = T.copy()
+    limit_gaps(T, limits)
+    assert np.all(_gaps(T, limits) <= 0.05 + 1e-9)
+    np.testing.assert_allclose(T[:, :3, :3], before[:, :3, :3])
+    again = T.copy()
+    limit_gaps(again, limits)
+    np.testing.assert_allclose(again, T, atol=1e-12)  # within the limit: nothing moves
+
+
+def test_the_gap_limit_is_off_at_zero_and_refuses_an_unknown_limb(human):
+    assert GapLimits.of(human, 0.0) is None
+    limit_gaps(np.eye(4)[None], None)  # no limits: nothing to do
+    with pytest.raises(ConfigError, match="no limb l_flipper"):
+        GapLimits.of(human, 0.05, ("l_flipper",))

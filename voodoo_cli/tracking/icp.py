@@ -21,7 +21,15 @@ from voodoo_cli.tracking.bands import BandTable, band_rows, band_table
 from voodoo_cli.tracking.boxes import PointGroups, resolve_overlap
 from voodoo_cli.tracking.closest_point import closest_point_on_limbs
 from voodoo_cli.tracking.features import FeatureTable, associate_rays, feature_table, ray_targets
-from voodoo_cli.tracking.joint_limits import BendLimits, HingeLimits, SwingLimits, limit_hinges, limit_swings
+from voodoo_cli.tracking.joint_limits import (
+    BendLimits,
+    GapLimits,
+    HingeLimits,
+    SwingLimits,
+    limit_gaps,
+    limit_hinges,
+    limit_swings,
+)
 from voodoo_cli.tracking.laser_legs import assign_sections, plane_crossings
 from voodoo_cli.tracking.rigid_fit import N_MOMENTS, fit_rigid, moments, residual_sq
 from voodoo_cli.tracking.settings import LaserLegs, TrackerSettings
@@ -55,6 +63,7 @@ class BodyTables:
     hinge_limits: HingeLimits | None = None  # hinges with a flexion range
     swing_limits: SwingLimits | None = None  # joints with a swing range (the hips)
     bend_limits: BendLimits | None = None  # joints that bend forwards only (the elbows; at a frame's start)
+    gap_limits: GapLimits | None = None  # joints whose band points may part by at most joints.max_gap_m
 
     @property
     def n_limbs(self) -> int:
@@ -90,6 +99,7 @@ def body_tables(body: BodyModel, settings: TrackerSettings) -> BodyTables:
         hinge_limits=HingeLimits.of(body),
         swing_limits=SwingLimits.of(body),
         bend_limits=BendLimits.of(body),
+        gap_limits=GapLimits.of(body, settings.joints.max_gap_m, settings.joints.gap_limbs),
         joint_in_limb=joint_in_limb,
         joint_in_parent=joint_in_parent,
         rest_in_parent=rest_in_parent,
@@ -378,6 +388,7 @@ def run_icp(
         T = T @ _as_transforms(dR, dt)
         limit_hinges(T, tables.hinge_limits)
         limit_swings(T, tables.swing_limits)
+        limit_gaps(T, tables.gap_limits)
         W = m_meas[:, 0].sum()
         before = (
             np.sqrt(residual_sq(m_meas, np.broadcast_to(np.eye(3), (L, 3, 3)), np.zeros((L, 3))).sum() / W)

@@ -30,9 +30,13 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from voodoo_cli.errors import ConfigError
 from voodoo_cli.model.body import BodyModel
 
-__all__ = ["BendLimits", "HingeLimits", "SwingLimits", "bend_forward", "limit_bends", "limit_hinges", "limit_swings"]
+__all__ = [
+    "BendLimits", "GapLimits", "HingeLimits", "SwingLimits", "bend_forward", "limit_bends", "limit_gaps",
+    "limit_hinges", "limit_swings",
+]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -241,3 +245,67 @@ def limit_bends(T: np.ndarray, limits: BendLimits | None) -> None:
     allowed = m[:, None] * forward[out] + np.sqrt(1.0 - m * m)[:, None] * across
     _turn_onto(T, limits.child[out], limits.parent[out], limits.pivot_parent[out], T[limits.grand[out], :3, :3],
                child[out], allowed)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class GapLimits:
+    """Joints whose band points may part by at most `max_gap_m`: parent, child (G,) limb indices, parents
+    before their children; the joint point (the anchor's origin) in the parent's and the child's frame
+    (G, 4) homogeneous; `moves` (G, L) bool, the child and every limb that hangs on it."""
+
+    parent: np.ndarray
+    child: np.ndarray
+    joint_parent: np.ndarray
+    joint_child: np.ndarray
+    moves: np.ndarray
+    max_gap_m: float
+
+    @staticmethod
+    def of(body: BodyModel, max_gap_m: float, limbs: tuple[str, ...] = ()) -> GapLimits | None:
+        """The limits for children `limbs` (names; empty: every limb with a parent); None when `max_gap_m`
+        is 0 or no such joint exists."""
+        if max_gap_m <= 0:
+            return None
+        idx = body.limb_index()
+        unknown = sorted(set(limbs) - set(idx))
+        if unknown:
+            raise ConfigError(f"tracker.joints.gap_limbs: body model {body.name!r} has no limb {', '.join(unknown)}")
+        parent_of = {b.name: b.parent for b in body.limbs}
+        js = [j for j in body.joints
+              if parent_of[j.child_limb] == j.parent_limb and (not limbs or j.child_limb in limbs)]  # fmt: skip
+        if not js:
+            return None
+        depth = {}
+        for b in body.limbs:  # parents come first in a body file (model/body.py checks the tree)
+            depth[b.name] = 0 if b.parent is None else depth[b.parent] + 1
+        js.sort(key=lambda j: depth[j.child_limb])
+        moves = np.zeros((len(js), len(body.limbs)), dtype=bool)
+        for k, j in enumerate(js):
+            for b in body.limbs:
+                name = b.name
+                while name is not None and name != j.child_limb:
+                    name = parent_of[name]
+                moves[k, idx[b.name]] = name is not None
+        return GapLimits(
+            parent=np.array([idx[j.parent_limb] for j in js], dtype=np.intp),
+            child=np.array([idx[j.child_limb] for j in js], dtype=np.intp),
+            joint_parent=np.stack([j.anchor2parent[:, 3] for j in js]),
+            joint_child=np.stack([j.anchor2child[:, 3] for j in js]),
+            moves=moves,
+            max_gap_m=float(max_gap_m),
+        )
+
+
+def limit_gaps(T: np.ndarray, limits: GapLimits | None) -> None:
+    """Keep every limited joint's two points within `max_gap_m` (in place on poses T (L, 4, 4)): a child
+    farther from its parent's joint point is moved along the gap, with the limbs that hang on it, to that
+    distance; parents first, so a moved arm's forearm is judged where the arm took it. Nothing turns."""
+    if limits is None:
+        return
+    for k in range(limits.child.size):
+        on_parent = T[limits.parent[k]] @ limits.joint_parent[k]
+        on_child = T[limits.child[k]] @ limits.joint_child[k]
+        gap = on_parent[:3] - on_child[:3]
+        distance = float(np.linalg.norm(gap))
+        if distance > limits.max_gap_m:
+            T[limits.moves[k], :3, 3] += gap * (1.0 - limits.max_gap_m / distance)

@@ -83,6 +83,13 @@ class Joints:
     # the posture a limb short of data keeps: its start posture (relative to its parent) turned this share
     # of the way to its rest posture, every frame (0, as for an older settings file: the start's)
     posture_relax: float = 0.0
+    # a joint's band point on the child may part from the parent's by at most this (m) after each ICP step:
+    # the child (with what hangs on it) is moved back toward the joint (0: no limit, the bands alone)
+    max_gap_m: float = 0.0
+    gap_limbs: tuple[str, ...] = ()  # the children so limited, by limb name (empty: every limb with a parent)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "gap_limbs", tuple(str(n) for n in self.gap_limbs))
 
     @property
     def artificial_per_measured(self) -> float:
@@ -263,6 +270,18 @@ class Refine:
 
 
 @dataclass(frozen=True)
+class Ensemble:
+    # track the log with several trackers at once, each frame written from the one with the lowest residual
+    # (pipeline_ensemble.py; False: the run's settings alone, as for a settings file from before)
+    enabled: bool = False
+    # the further members, each the run's settings with these overrides (dotted keys) merged over them
+    members: tuple[dict[str, Any], ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "members", tuple(dict(m) for m in self.members))
+
+
+@dataclass(frozen=True)
 class TrackerSettings:
     """All tracker parameters, grouped by loop stage (see the schema's descriptions)."""
 
@@ -284,6 +303,7 @@ class TrackerSettings:
     girth: Girth = Girth()
     smoothing: Smoothing = Smoothing()
     refine: Refine = Refine()
+    ensemble: Ensemble = Ensemble()
 
     def to_json(self) -> dict[str, Any]:
         """The settings file format (as written into every pose-sequence header)."""
