@@ -285,5 +285,6 @@ def test_random_gaps_end_within_the_limit_and_small_ones_are_left_alone(human, s
 def test_the_gap_limit_is_off_at_zero_and_refuses_an_unknown_limb(human):
     assert GapLimits.of(human, 0.0) is None
     limit_gaps(np.eye(4)[None], None)  # no limits: nothing to do
-    with pytest.raises(ConfigError, match="no limb l_flipper"):
-        GapLimits.of(human, 0.05, ("l_flipper",))
+    for max_gap_m in (0.05, 0.0):  # a misspelt name is refused with the limit off too
+        with pytest.raises(ConfigError, match="no limb l_flipper"):
+            GapLimits.of(human, max_gap_m, ("l_flipper",))

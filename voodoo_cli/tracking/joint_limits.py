@@ -264,12 +264,12 @@ class GapLimits:
     def of(body: BodyModel, max_gap_m: float, limbs: tuple[str, ...] = ()) -> GapLimits | None:
         """The limits for children `limbs` (names; empty: every limb with a parent); None when `max_gap_m`
         is 0 or no such joint exists."""
-        if max_gap_m <= 0:
-            return None
         idx = body.limb_index()
         unknown = sorted(set(limbs) - set(idx))
-        if unknown:
+        if unknown:  # (also with the limit off: a misspelt name would wait until someone turns it on)
             raise ConfigError(f"tracker.joints.gap_limbs: body model {body.name!r} has no limb {', '.join(unknown)}")
+        if max_gap_m <= 0:
+            return None
         parent_of = {b.name: b.parent for b in body.limbs}
         js = [j for j in body.joints
               if parent_of[j.child_limb] == j.parent_limb and (not limbs or j.child_limb in limbs)]  # fmt: skip
