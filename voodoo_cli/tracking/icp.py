@@ -21,6 +21,7 @@ from voodoo_cli.tracking.bands import BandTable, band_rows, band_table
 from voodoo_cli.tracking.boxes import PointGroups, resolve_overlap
 from voodoo_cli.tracking.closest_point import closest_point_on_limbs
 from voodoo_cli.tracking.features import FeatureTable, associate_rays, feature_table, ray_targets
+from voodoo_cli.tracking.free_space import LineOfSight, axis_samples, free_space_rows
 from voodoo_cli.tracking.joint_limits import (
     BendLimits,
     GapLimits,
@@ -64,6 +65,8 @@ class BodyTables:
     swing_limits: SwingLimits | None = None  # joints with a swing range (the hips)
     bend_limits: BendLimits | None = None  # joints that bend forwards only (the elbows; at a frame's start)
     gap_limits: GapLimits | None = None  # joints whose band points may part by at most joints.max_gap_m
+    # (L, S, 3) points on each limb's axis, limb frames, looked up in the free space (free_space.py)
+    axis_samples: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3)))
 
     @property
     def n_limbs(self) -> int:
@@ -103,6 +106,7 @@ def body_tables(body: BodyModel, settings: TrackerSettings) -> BodyTables:
         joint_in_limb=joint_in_limb,
         joint_in_parent=joint_in_parent,
         rest_in_parent=rest_in_parent,
+        axis_samples=axis_samples(params, settings.free_space.fractions),
     )
 
 
@@ -154,6 +158,7 @@ class FrameInputs:
     # (2, 3: the scanner's position, the plane's unit normal); None: no scan fused
     leg_sections: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     laser_plane: np.ndarray | None = None
+    free_space: LineOfSight | None = None  # the depth sensor's lines of sight (free_space.py); None: not used
 
 
 @dataclass(frozen=True)
@@ -279,6 +284,7 @@ def run_icp(
     hinged = tables.joint_in_limb[3, has_parent, None] > 0  # (P, 1)
     min_w = settings.joints.min_limb_weight
     legs = settings.laser_legs
+    free = settings.free_space
     seconds = dict.fromkeys(STEP_STAGES, 0.0)
     steps: list[StepTiming] = []
     residual = np.nan
@@ -379,6 +385,15 @@ def run_icp(
                                             np.array([foot]), L)  # fmt: skip
         if frame.laser_plane is not None and frame.leg_sections.shape[0] and tables.feet.size and legs.weight > 0:
             m_posture = m_posture + _leg_section_moments(R, t, frame, tables, legs, L)
+        if frame.free_space is not None and free.weight > 0 and tables.axis_samples.size:
+            # the model where the sensor saw through it is pulled back toward the person (free_space.py)
+            x_s, p_s, w_s, l_s = free_space_rows(R, t, tables.axis_samples, frame.free_space, free.margin_m,
+                                                 free.weight)  # fmt: skip
+            if free.data_poor_only and w_s.size:
+                poor = measured_per_limb[l_s] < min_w
+                x_s, p_s, w_s, l_s = x_s[:, poor], p_s[:, poor], w_s[poor], l_s[poor]
+            if w_s.size:
+                m_posture = m_posture + moments(x_s, p_s, w_s, l_s, L)
         t3 = clock()
 
         m_all = m_meas + m_hold + m_posture + moments(x_b, p_b, w_b, tables.bands.limb, L)

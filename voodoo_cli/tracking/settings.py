@@ -230,6 +230,20 @@ class LaserLegs:
 
 
 @dataclass(frozen=True)
+class FreeSpace:
+    # pull of one limb-axis sample that lies where the depth sensor saw through it (free_space.py; 0: off,
+    # as for a settings file from before), in units of one ToF point's weight
+    weight: float = 0.0
+    margin_m: float = 0.1  # a sample is in free space when its line of sight was seen this much beyond it
+    cell_deg: float = 0.5  # azimuth and elevation of one line-of-sight cell
+    fractions: tuple[float, ...] = (0.2, 0.45, 0.7, 0.95)  # the samples along each limb's axis, of its length
+    data_poor_only: bool = True  # only limbs with less measured weight than joints.min_limb_weight are pulled
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "fractions", tuple(float(f) for f in self.fractions))
+
+
+@dataclass(frozen=True)
 class Girth:
     frames: int = 0  # well-fitted tracked frames whose outlines are read (0: off, as for a settings file from before)
     spacing_s: float = 0.1  # the frames kept are at least this far apart
@@ -300,6 +314,7 @@ class TrackerSettings:
     proportions: Proportions = Proportions()
     background: Background = Background()
     laser_legs: LaserLegs = LaserLegs()
+    free_space: FreeSpace = FreeSpace()
     girth: Girth = Girth()
     smoothing: Smoothing = Smoothing()
     refine: Refine = Refine()

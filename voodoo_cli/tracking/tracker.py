@@ -24,6 +24,7 @@ from voodoo_cli.tracking.calibrate_body import with_length_ratio
 from voodoo_cli.tracking.calibrate_fit import FitFrame
 from voodoo_cli.tracking.features import associate_rays, depth_only, sensor_limb_rows, without_points, without_rays
 from voodoo_cli.tracking.fit_quality import FieldOfView, ViewGrid, fit_score, surface_samples
+from voodoo_cli.tracking.free_space import LineOfSight
 from voodoo_cli.tracking.girth import GirthEstimate, with_girth
 from voodoo_cli.tracking.heading import face_ray, mirror_limbs, turn_around
 from voodoo_cli.tracking.icp import BodyTables, FrameInputs, IcpResult, body_tables, run_icp
@@ -95,6 +96,12 @@ _BODY_CLEAR_M = 0.065
 _SHOULDER_TOP = 0.25
 _KEPT_BEND_MIN_RAD = np.deg2rad(20.0)  # a tracked chain bent less is its postures' straight ones (`search.keep_bend`)
 _SEARCH_CLUSTER_POINTS = 600  # the person's points a limb search scores with (as many as the initialisation's)
+
+
+def _depth_rows(measurements: Measurements) -> np.ndarray:
+    """(N,) bool: the points of `measurements` from the depth sensor (ToF or stereo, not the laser)."""
+    depth = [i for i, name in enumerate(measurements.sensor_names) if name in ("tof", "stereo")]
+    return np.isin(np.asarray(measurements.point_sensor), depth)
 
 
 def _has_rays(measurements: Measurements) -> bool:
@@ -366,7 +373,10 @@ class Tracker:
             # forearm fights wrongly assigned points, and the fight turns the upper arm and the torso.
             start = start.copy()
             limit_bends(start, self.tables.bend_limits)
-        frame, counts, seconds = self.prepare_frame(fit_points, fit_weights, fit_measurements, start)
+        view_points = None
+        if s.free_space.weight > 0 and not rays_only and points.shape[1] == measurements.n_points:
+            view_points = points[:, _depth_rows(measurements)]  # the whole view, the static background too
+        frame, counts, seconds = self.prepare_frame(fit_points, fit_weights, fit_measurements, start, view_points)
 
         step_settings = self._init_settings if initialising else (self._rays_settings if rays_only else s)
         result = run_icp(start, frame, self.tables, step_settings,
@@ -442,12 +452,15 @@ class Tracker:
         return self._result(stamp_ns, status, result, poses, timing)
 
     def prepare_frame(
-        self, points: np.ndarray, weights: np.ndarray, measurements: Measurements, start: np.ndarray
+        self, points: np.ndarray, weights: np.ndarray, measurements: Measurements, start: np.ndarray,
+        view_points: np.ndarray | None = None,
     ) -> tuple[FrameInputs, tuple[int, int, int], dict[str, float]]:
         """Steps 1-3 at the start poses (L, 4, 4): body box, limb boxes, downsampling.
 
         `points` (3, N) fixed frame, `weights` (N,). Returns what the ICP loop matches, the counts after
-        each filter (body box, limb boxes, downsampling) and the seconds of each stage.
+        each filter (body box, limb boxes, downsampling) and the seconds of each stage. With `view_points`
+        (3, M), all of the depth sensor's points of the frame, the frame also holds the free space
+        (free_space.py), the person being the depth points in the body box.
         """
         s = self.settings
         t0 = self.clock()
@@ -481,6 +494,12 @@ class Tracker:
         if self.settings.laser_legs.weight > 0 and measurements.laser_plane_xyz is not None:
             frame = replace(frame, leg_sections=self._leg_sections(pts, measurements, in_body, start),
                             laser_plane=np.asarray(measurements.laser_plane_xyz, dtype=float))  # fmt: skip
+        sensor_at = measurements.viewpoint_xyz if measurements.viewpoint_xyz is not None else frame.viewpoint
+        if view_points is not None and sensor_at is not None:
+            person = pts[:, _depth_rows(measurements)[in_body]] if measurements.n_points == points.shape[1] else pts
+            view = LineOfSight.build(np.asarray(sensor_at, float), self.up_fixed, view_points, person,
+                                     np.deg2rad(self.settings.free_space.cell_deg))
+            frame = replace(frame, free_space=view)
         t3 = self.clock()
         counts = (int(in_body.sum()), n_assigned, int(kept.sum()))
         return frame, counts, {"body_box": t1 - t0, "limb_boxes": t2 - t1, "downsampling": t3 - t2}
