@@ -73,6 +73,19 @@ class BodyModel:
     def limb_index(self) -> dict[str, int]:
         return {name: i for i, name in enumerate(self.limb_names)}
 
+    def subtree(self, limb: int) -> np.ndarray:
+        """(K,) sorted indices of limb `limb` (an index into `limb_names`) and every limb that hangs on it."""
+        names = self.limb_names
+        keep = [limb]
+        for i, n in enumerate(names):
+            p = self.limb(n).parent
+            while p is not None:
+                if names.index(p) == limb:
+                    keep.append(i)
+                    break
+                p = self.limb(p).parent
+        return np.array(sorted(set(keep)), dtype=np.intp)
+
     def params(self) -> np.ndarray:
         """(L, 5) [a0, b0, a1, b1, length] per limb, in `limb_names` order."""
         return np.stack([limb.params for limb in self.limbs])

@@ -19,6 +19,7 @@ from typing import IO, Any
 
 from voodoo_cli.errors import InputError
 from voodoo_cli.outputs.atomic import atomic_output
+from voodoo_cli.sensors.types import DEPTH_SENSORS
 from voodoo_cli.tracking.types import STAGES, STEP_STAGES, FrameResult
 from voodoo_cli.validation import load_schema, schema_errors
 
@@ -72,7 +73,6 @@ _KIND_DEF = {"timing": ("timing_row", TIMING_COLUMNS), "steps": ("steps_row", ST
 
 # Sensor names (Measurements.counts keys) summed into each count column; the camera's features are
 # counted as rays (Measurements.n_rays), whatever produced them.
-_DEPTH_SENSORS = ("tof", "stereo")
 _LASER_SENSORS = ("laser",)
 
 
@@ -100,7 +100,7 @@ def timing_row(
         "frame": int(frame),
         "t_ns": int(result.stamp_ns),
         "status": result.status,
-        "n_tof": int(sum(counts.get(name, 0) for name in _DEPTH_SENSORS)),
+        "n_tof": int(sum(counts.get(name, 0) for name in DEPTH_SENSORS)),
         "n_laser": int(sum(counts.get(name, 0) for name in _LASER_SENSORS)),
         "n_camera_features": int(n_camera_features),
         "n_background": int(timing.n_background),

@@ -17,7 +17,7 @@ from importlib import resources
 
 import numpy as np
 
-__all__ = ["DEFAULT_WEIGHTS", "Measurements"]
+__all__ = ["DEFAULT_WEIGHTS", "DEPTH_SENSORS", "Measurements"]
 
 
 def _shipped_weights() -> dict[str, float]:
@@ -30,6 +30,10 @@ def _shipped_weights() -> dict[str, float]:
 # ours: a SICK beam (about 1 cm) is more accurate than a ToF pixel (several cm at 3 m): 1/sigma^2 makes it
 # about 4 ToF points; stereo slightly below ToF (paper section 6). Keys: tof, stereo, laser, face, hand, keypoint.
 DEFAULT_WEIGHTS: dict[str, float] = _shipped_weights()
+
+
+# The names a depth sensor's points carry (`Measurements.sensor_names`; its `counts` say "tof" for either).
+DEPTH_SENSORS: tuple[str, ...] = ("tof", "stereo")
 
 
 def _empty(shape: tuple[int, ...], dtype: type = np.float64) -> np.ndarray:

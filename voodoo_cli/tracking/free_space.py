@@ -52,7 +52,6 @@ class LineOfSight:
     az0: float
     el0: float
     nearest: np.ndarray
-    occupied: np.ndarray
     occupied_index: np.ndarray | None
 
     @classmethod
@@ -84,7 +83,7 @@ class LineOfSight:
         index = None
         if occupied.any():  # (2, A, E): for every cell, the nearest cell the person fills
             index = distance_transform_edt(~occupied, return_distances=False, return_indices=True)
-        return cls(viewpoint, basis, float(cell_rad), az0, el0, nearest, occupied, index)
+        return cls(viewpoint, basis, float(cell_rad), az0, el0, nearest, index)
 
     def lookup(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """For points (3, S): their range (S,), the nearest range seen in their cell (S,; inf: nothing or

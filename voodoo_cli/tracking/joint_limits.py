@@ -281,11 +281,7 @@ class GapLimits:
         js.sort(key=lambda j: depth[j.child_limb])
         moves = np.zeros((len(js), len(body.limbs)), dtype=bool)
         for k, j in enumerate(js):
-            for b in body.limbs:
-                name = b.name
-                while name is not None and name != j.child_limb:
-                    name = parent_of[name]
-                moves[k, idx[b.name]] = name is not None
+            moves[k, body.subtree(idx[j.child_limb])] = True
         return GapLimits(
             parent=np.array([idx[j.parent_limb] for j in js], dtype=np.intp),
             child=np.array([idx[j.child_limb] for j in js], dtype=np.intp),

@@ -73,20 +73,6 @@ def arm_sides(body: BodyModel) -> dict[str, tuple[int, int]]:
     return chains(body, "arm")
 
 
-def _descendants(body: BodyModel, limb: int) -> np.ndarray:
-    """(K,) indices of `limb` and every limb below it."""
-    names = body.limb_names
-    keep = [limb]
-    for i, n in enumerate(names):
-        p = body.limb(n).parent
-        while p is not None:
-            if names.index(p) == limb:
-                keep.append(i)
-                break
-            p = body.limb(p).parent
-    return np.array(sorted(set(keep)), dtype=np.intp)
-
-
 def _frame_along(z: np.ndarray, hinge: np.ndarray | None, rest_R: np.ndarray) -> np.ndarray:
     """(3, 3) rotation whose z is `z`; its y is the `hinge` axis when given (the elbow bends about the
     limb's y, as in the rest pose), else the rest frame turned by the least rotation taking its z to `z`."""
@@ -196,7 +182,7 @@ def pose_chain_along(body: BodyModel, limb2fixed: np.ndarray, kind: str, side: s
     T_low = np.eye(4)
     T_low[:3, :3] = _frame_along(f, hinge, Rb @ rest[body.limb_names[low_i]][:3, :3])
     T_low[:3, 3] = shoulder + body.limb(body.limb_names[up_i]).length_m * u
-    below = _descendants(body, low_i)
+    below = body.subtree(low_i)
     # the upper limb alone, then the lower limb with whatever it carries (a held box), rigidly
     out[up_i] = T_up
     move = T_low @ np.linalg.inv(limb2fixed[low_i])

@@ -17,7 +17,7 @@ import numpy as np
 
 from voodoo_cli.model.body import BodyModel
 from voodoo_cli.model.transforms import invert
-from voodoo_cli.sensors.types import Measurements
+from voodoo_cli.sensors.types import DEPTH_SENSORS, Measurements
 from voodoo_cli.tracking.background import StaticBackground
 from voodoo_cli.tracking.boxes import PointGroups, body_box_mask, candidate_pairs, downsample, resolve_overlap
 from voodoo_cli.tracking.calibrate_body import with_length_ratio
@@ -100,7 +100,7 @@ _SEARCH_CLUSTER_POINTS = 600  # the person's points a limb search scores with (a
 
 def _depth_rows(measurements: Measurements) -> np.ndarray:
     """(N,) bool: the points of `measurements` from the depth sensor (ToF or stereo, not the laser)."""
-    depth = [i for i, name in enumerate(measurements.sensor_names) if name in ("tof", "stereo")]
+    depth = [i for i, name in enumerate(measurements.sensor_names) if name in DEPTH_SENSORS]
     return np.isin(np.asarray(measurements.point_sensor), depth)
 
 
