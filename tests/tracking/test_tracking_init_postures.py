@@ -12,7 +12,7 @@ from tracking_synth import CAMERA_XYZ, SAME_SIZE, facing_camera, joint_errors, m
 
 from voodoo_cli.model import load_body_model
 from voodoo_cli.tracking import Tracker, load_settings
-from voodoo_cli.tracking.heading import face_seen, mirror_limbs, turn_around
+from voodoo_cli.tracking.heading import crown_height, face_seen, mirror_limbs, turn_around
 
 
 @pytest.fixture(scope="module")
@@ -286,3 +286,44 @@ def test_a_fresh_start_that_wins_a_recheck_gets_the_tracked_arms(human):
                                        atol=1e-12)  # fmt: skip
         else:
             np.testing.assert_array_equal(out[i], fresh[n])
+
+
+def test_crown_height_is_the_top_of_the_head_over_the_face():
+    """The top of the head the depth shows, in the column over the face point: not a shoulder or a wall beside
+    it, nothing far above; None without enough points there."""
+    rng = np.random.default_rng(5)
+    up, face = np.array([0.0, 0.0, 1.0]), np.array([2.0, 0.0, 1.6])
+    head = face[:, None] + np.vstack([rng.uniform(-0.08, 0.08, (2, 400)), rng.uniform(-0.1, 0.12, (1, 400))])
+    beside = np.array([[2.0, 0.4, 1.9], [2.0, -0.3, 1.95]]).T  # a raised hand beside the head, a shelf
+    above = np.array([[2.0, 0.0, 2.3]]).T  # a lamp over the head (0.7 m above the face point)
+    crown = crown_height(np.hstack([head, beside, above]), face, up)
+    assert crown == pytest.approx(1.72, abs=0.01)
+    assert crown_height(head[:, :5], face, up) is None
+    assert crown_height(np.zeros((3, 0)), face, up) is None
+
+
+def test_face_seen_wants_the_blob_top_near_the_crown():
+    """A face's top edge (the hairline) lies a few centimetres under the crown the depth sees; a nape's most of
+    a head under it, whatever the model's skull base says."""
+    o, d, face, up, top = _blob_on_the_x_axis()
+    kw = dict(head_up=up, head_length_m=0.275, tops=top(0.11), up=up)
+    assert face_seen(face, o, d, ("skin",), None, 0.12, 0.4, crown_m=0.15, **kw) is not None  # 4 cm under it
+    assert face_seen(face, o, d, ("skin",), None, 0.12, 0.4, crown_m=0.22, **kw) is None  # 11 cm under it
+    assert face_seen(face, o, d, ("skin",), None, 0.12, 0.4, crown_m=None, **kw) is not None  # no crown: not judged
+    assert face_seen(face, o, d, ("skin",), None, 0.12, 0.4, crown_m=0.0, **kw) is not None  # the crown out of view
+
+
+def test_a_nape_does_not_turn_a_model_that_sank_in_a_turn(human):
+    """The person faces away and the model with them, but 13 cm too low (it sank in a turn): the nape's top now
+    lies well above the model's skull base, as a face's would. The crown the depth shows says it is a nape."""
+    tracker = Tracker(human, load_settings())
+    truth = _stack(human, pose_body(human, facing_camera(2.5)))
+    away = turn_around(truth, mirror_limbs(human.limb_names))
+    poses = {n: away[i] for i, n in enumerate(human.limb_names)}
+    nape = measurements(render(human, poses), **_face_ray(human, poses, top_m=-0.02, drop_m=0.07))
+    sunk = away.copy()
+    sunk[:, 2, 3] -= 0.13
+    assert not tracker._faces_away(sunk, nape)
+    # the same blob with no depth to show the crown (a camera-only frame) is judged on the skull base alone
+    blind = measurements(np.zeros((0, 3)), **_face_ray(human, poses, top_m=-0.02, drop_m=0.07))
+    assert tracker._faces_away(sunk, blind)

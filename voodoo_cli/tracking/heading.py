@@ -11,7 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["FACE_TOP_HEAD_LENGTHS", "face_ray", "face_seen", "mirror_limbs", "turn_around"]
+__all__ = [
+    "FACE_BELOW_CROWN_HEAD_LENGTHS", "FACE_TOP_HEAD_LENGTHS", "crown_height", "face_ray", "face_seen", "mirror_limbs",
+    "turn_around",
+]  # fmt: skip
 
 _HALF_TURN_Z = np.diag([-1.0, -1.0, 1.0, 1.0])  # 180 degrees about the limb frame's z axis
 
@@ -53,6 +56,33 @@ FACE_EXTENT_HEAD_LENGTHS = 0.2
 # where faces seen from the front reach 0.31-0.49, at most 0.64 over 9 logs; the merged blob is no evidence
 # of where the face is, and it turned correctly tracked walkers around.
 FACE_MAX_EXTENT_HEAD_LENGTHS = 0.65
+# ... and a face's top edge is near the crown the depth sensor sees: the hairline is a few centimetres below
+# it, the nape's top (below the hair at the back) most of a head below. Over the simulator's subjects the top
+# edge of faces seen from the front to the side lay -9 (the crown above the depth image) to +7.3 cm below
+# the highest depth point over the head (wave, bow, walk logs), the napes of a 1.93 m walker at 4 m who
+# turned away 10.3-13.2 cm. The test against the model's skull base above alone let those napes pass once
+# the model had sunk 13 cm in a turn, and the walker was turned round for 1.4 s (walk-A of the second seed
+# set: 24 frames 300 mm off). At most this share of the head limb's length (9.6 cm of the default 27.5).
+FACE_BELOW_CROWN_HEAD_LENGTHS = 0.35
+_CROWN_RADIUS_M = 0.15  # the column over the face point the crown is looked for in (a head is 19 cm wide)
+_CROWN_SPAN_M = 0.4  # ... within this height of the face point (no shoulder, no raised hand above the head)
+_CROWN_MIN_POINTS = 10  # fewer points there: no crown (2D only, or the head outside the depth image)
+_CROWN_PERCENTILE = 98.0  # the highest points but the few noisiest
+
+
+def crown_height(points_fixed: np.ndarray, face_xyz: np.ndarray, up: np.ndarray) -> float | None:
+    """Height along `up` (3,, unit) of the top of the head the depth points (3, N) show over the face point
+    `face_xyz` (3,): a high percentile of the points within `_CROWN_RADIUS_M` of the vertical through it and
+    `_CROWN_SPAN_M` of its height; None with fewer than `_CROWN_MIN_POINTS` there. Fixed frame, metres."""
+    if not points_fixed.shape[1]:
+        return None
+    rel = points_fixed - face_xyz[:, None]
+    height = up @ rel
+    across = np.linalg.norm(rel - np.outer(up, height), axis=0)
+    near = (across <= _CROWN_RADIUS_M) & (np.abs(height) <= _CROWN_SPAN_M)
+    if np.count_nonzero(near) < _CROWN_MIN_POINTS:
+        return None
+    return float(up @ face_xyz + np.percentile(height[near], _CROWN_PERCENTILE))
 
 
 def face_seen(face_xyz: np.ndarray, origins: np.ndarray, *args, **kwargs) -> np.ndarray | None:
@@ -73,6 +103,8 @@ def face_ray(
     head_length_m: float = 0.0,
     tops: np.ndarray | None = None,
     skullbase_xyz: np.ndarray | None = None,
+    crown_m: float | None = None,
+    up: np.ndarray | None = None,
 ) -> int | None:
     """The index (into the M rays) of the face or skin ray passing within `gate_m` of the face point
     `face_xyz` (3,) nearest to it, or None. A skin blob where the head is means the face is what the
@@ -84,7 +116,10 @@ def face_ray(
     must lie `FACE_TOP_HEAD_LENGTHS` head lengths above `skullbase_xyz` (3,; None: the face point) along
     that axis, and `FACE_EXTENT_HEAD_LENGTHS` to `FACE_MAX_EXTENT_HEAD_LENGTHS` from the blob's centroid: a
     nape or an ear seen past a head turned away is skin too, below the hair and small, and a blob reaching
-    further up is a face merged with skin-coloured background."""
+    further up is a face merged with skin-coloured background. With `crown_m` (the top of the head along `up`
+    (3,, unit) as the depth shows it, `crown_height`), the top edge must also lie no more than
+    `FACE_BELOW_CROWN_HEAD_LENGTHS` head lengths below it: a nape passes the skull-base test of a model sunk
+    in a turn, not this one."""
     rows = np.array([f in ("skin", "face") for f in features], dtype=bool)
     if not rows.any():
         return None
@@ -105,6 +140,8 @@ def face_ray(
         extent = np.linalg.norm(top - (o + depth[:, None] * d), axis=1)  # (M',) centroid to top edge
         ok &= extent >= FACE_EXTENT_HEAD_LENGTHS * head_length_m
         ok &= extent <= FACE_MAX_EXTENT_HEAD_LENGTHS * head_length_m
+        if crown_m is not None and up is not None:
+            ok &= crown_m - top @ np.asarray(up, dtype=float) <= FACE_BELOW_CROWN_HEAD_LENGTHS * head_length_m
     if not ok.any():
         return None
     return int(np.flatnonzero(rows)[int(np.argmin(np.where(ok, dist, np.inf)))])

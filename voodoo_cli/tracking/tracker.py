@@ -26,7 +26,7 @@ from voodoo_cli.tracking.features import associate_rays, depth_only, sensor_limb
 from voodoo_cli.tracking.fit_quality import FieldOfView, ViewGrid, fit_score, surface_samples
 from voodoo_cli.tracking.free_space import LineOfSight
 from voodoo_cli.tracking.girth import GirthEstimate, with_girth
-from voodoo_cli.tracking.heading import face_ray, mirror_limbs, turn_around
+from voodoo_cli.tracking.heading import crown_height, face_ray, mirror_limbs, turn_around
 from voodoo_cli.tracking.icp import BodyTables, FrameInputs, IcpResult, body_tables, run_icp
 from voodoo_cli.tracking.init import (
     Person,
@@ -674,12 +674,18 @@ class Tracker:
         T = poses[self._limb_of[face.limb]]
         skull = self.body.hanim_joints.get("skullbase")
         skull_xyz = None if skull is None else skull.at(poses[self._limb_of[skull.limb]])
-        return face_ray(face.at(T), np.asarray(measurements.ray_origins_xyz, dtype=float).reshape(-1, 3),
+        face_xyz = face.at(T)
+        crown = None
+        if shaped:  # the top of the head where the depth sees it (none in 2D only)
+            points = np.asarray(measurements.points_xyz, dtype=float).reshape(-1, 3).T
+            crown = crown_height(points, face_xyz, self.up_fixed)
+        return face_ray(face_xyz, np.asarray(measurements.ray_origins_xyz, dtype=float).reshape(-1, 3),
                         np.asarray(measurements.ray_directions_xyz, dtype=float).reshape(-1, 3),
                         tuple(measurements.ray_features), measurements.ray_ranges_m, gate,
                         float(measurements.range_tolerance_m), head_up=T[:3, 2] if shaped else None,
                         head_length_m=self.body.limb(face.limb).length_m,
-                        tops=measurements.ray_top_directions_xyz, skullbase_xyz=skull_xyz)  # fmt: skip
+                        tops=measurements.ray_top_directions_xyz, skullbase_xyz=skull_xyz, crown_m=crown,
+                        up=self.up_fixed)  # fmt: skip
 
     def _faces_away(self, poses: np.ndarray, measurements: Measurements, cosine: float = _FACE_AWAY_COSINE) -> bool:
         """The colour camera sees a face where the head of `poses` (L, 4, 4) is, but the model's front faces
