@@ -34,8 +34,8 @@ from voodoo_cli.errors import ConfigError
 from voodoo_cli.model.body import BodyModel
 
 __all__ = [
-    "BendLimits", "GapLimits", "HingeLimits", "SwingLimits", "bend_forward", "limit_bends", "limit_gaps",
-    "limit_hinges", "limit_swings",
+    "BendLimits", "GapLimits", "HingeLimits", "SwingLimits", "bend_forward", "hinge_flexions", "limit_bends",
+    "limit_gaps", "limit_hinges", "limit_swings", "turn_hinges",
 ]  # fmt: skip
 
 
@@ -70,27 +70,38 @@ class HingeLimits:
         )
 
 
+def hinge_flexions(T: np.ndarray, limits: HingeLimits) -> tuple[np.ndarray, np.ndarray]:
+    """Each hinge's parent anchor frame (H, 4, 4) at the poses T (L, 4, 4) and its flexion (H,) rad: the
+    child's turn about the hinge line (the anchor's x) relative to the parent."""
+    Fp = T[limits.parent] @ limits.anchor2parent
+    Fc = T[limits.child] @ limits.anchor2child
+    Rrel = np.swapaxes(Fp[:, :3, :3], 1, 2) @ Fc[:, :3, :3]
+    return Fp, np.arctan2(Rrel[:, 2, 1] - Rrel[:, 1, 2], Rrel[:, 1, 1] + Rrel[:, 2, 2])
+
+
+def turn_hinges(T: np.ndarray, limits: HingeLimits, hinges: np.ndarray, anchors: np.ndarray, delta: np.ndarray) -> None:
+    """Turn the children of `hinges` (K,) by `delta` (K,) rad about their hinge lines through the parent
+    anchors `anchors` (K, 4, 4) (in place on the poses T (L, 4, 4); the children's own children stay)."""
+    c, s = np.cos(delta), np.sin(delta)
+    Rx = np.zeros((hinges.size, 4, 4))
+    Rx[:, 0, 0] = 1.0
+    Rx[:, 1, 1], Rx[:, 1, 2], Rx[:, 2, 1], Rx[:, 2, 2] = c, -s, s, c
+    Rx[:, 3, 3] = 1.0
+    T[limits.child[hinges]] = anchors @ Rx @ np.linalg.inv(anchors) @ T[limits.child[hinges]]
+
+
 def limit_hinges(T: np.ndarray, limits: HingeLimits | None) -> None:
     """Keep every limited hinge's flexion in range (in place on poses T (L, 4, 4)): a child turned past a
     limit about the hinge line is turned back onto it about the line through the parent's anchor. Other
     rotation components are left to the bands."""
     if limits is None:
         return
-    Fp = T[limits.parent] @ limits.anchor2parent
-    Fc = T[limits.child] @ limits.anchor2child
-    Rrel = np.swapaxes(Fp[:, :3, :3], 1, 2) @ Fc[:, :3, :3]
-    theta = np.arctan2(Rrel[:, 2, 1] - Rrel[:, 1, 2], Rrel[:, 1, 1] + Rrel[:, 2, 2])  # turn about the line (x)
+    Fp, theta = hinge_flexions(T, limits)
     delta = np.clip(theta, limits.lo, limits.hi) - theta
     out = np.flatnonzero(np.abs(delta) > 1e-9)
     if out.size == 0:
         return
-    c, s = np.cos(delta[out]), np.sin(delta[out])
-    Rx = np.zeros((out.size, 4, 4))
-    Rx[:, 0, 0] = 1.0
-    Rx[:, 1, 1], Rx[:, 1, 2], Rx[:, 2, 1], Rx[:, 2, 2] = c, -s, s, c
-    Rx[:, 3, 3] = 1.0
-    F = Fp[out]
-    T[limits.child[out]] = F @ Rx @ np.linalg.inv(F) @ T[limits.child[out]]
+    turn_hinges(T, limits, out, Fp[out], delta[out])
 
 
 @dataclass(frozen=True)

@@ -227,6 +227,10 @@ class LaserLegs:
     robust_scale_m: float = 0.2  # the pull's weight falls as 1 / (1 + (distance / scale)^2)
     max_from_root_m: float = 0.5  # sections farther from the torso's origin (in the scan plane) are no leg
     claim_m: float = 0.12  # a section this near a shin's crossing is that shin's: no other shin takes it
+    # knee flexion (rad) a shin out of the depth view is lifted to where the laser saw through its crossing
+    # (laser_lift.py; 0: off, as for a settings file from before), and how far beyond it the beam must reach
+    lift_rad: float = 0.0
+    lift_margin_m: float = 0.15
 
 
 @dataclass(frozen=True)

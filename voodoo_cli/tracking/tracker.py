@@ -38,7 +38,8 @@ from voodoo_cli.tracking.init import (
     place_body,
 )
 from voodoo_cli.tracking.joint_limits import limit_bends
-from voodoo_cli.tracking.laser_legs import leg_sections
+from voodoo_cli.tracking.laser_legs import leg_sections, plane_crossings
+from voodoo_cli.tracking.laser_lift import flexion, seen_through, set_flexion
 from voodoo_cli.tracking.limb_postures import (
     ARM_POSTURES,
     CHAIN_POSTURES,
@@ -169,6 +170,7 @@ class Tracker:
         self._good_ns: int | None = None  # stamp of the last frame that fitted (not bad)
         self.searched = 0  # limb chains searched again while tracking (`_search_limbs`), and those replaced
         self.replaced = 0
+        self.lifted = 0  # shins lifted out of the scan plane where the laser saw through them (`_lift_shins`)
         self._proportions = ProportionTrials(settings.proportions, body)  # the legs' length (proportions.py)
         self._girth = GirthEstimate(settings.girth, body)  # the limbs' radii (girth.py)
         bg = settings.background
@@ -409,6 +411,8 @@ class Tracker:
                 poses = searched
                 support = self._support(points, poses, scene)
         s_search = self.clock() - t_search
+        if status == "tracking" and s.laser_legs.lift_rad > 0 and not rays_only:
+            poses = self._lift_shins(poses, measurements)
         if status == "lost" or initialising:
             self._recent_support.clear()
             # a jump or a re-found person is no walk: the heading check starts its window afresh
@@ -1157,6 +1161,55 @@ class Tracker:
         return float(np.arctan2(self.up_fixed @ np.cross(ref, fwd), ref @ fwd))
 
     # --- helpers --------------------------------------------------------------------------------
+    def _lift_shins(self, poses: np.ndarray, m: Measurements) -> np.ndarray:
+        """`poses` (L, 4, 4) with each lower leg lifted out of the scan plane where the laser saw through it
+        and the depth sensor does not see it (laser_lift.py); `poses` itself when none is."""
+        limits = self.tables.hinge_limits
+        if (m.laser_plane_xyz is None or "laser" not in m.sensor_names or self._field is None or limits is None
+                or not self.tables.feet.size):  # fmt: skip
+            return poses
+        is_laser = np.asarray(m.point_sensor) == m.sensor_names.index("laser")
+        laser = np.asarray(m.points_xyz, dtype=float).reshape(-1, 3)[is_laser].T
+        if not laser.shape[1]:
+            return poses
+        ll = self.settings.laser_legs
+        origin, normal = np.asarray(m.laser_plane_xyz, dtype=float)
+        basis = horizontal_basis(self.up_fixed)
+        feet = self.tables.feet
+        knees, axes, lengths = poses[feet, :3, 3], poses[feet, :3, 2], self.tables.params[feet, 4]
+        reach = plane_crossings(knees, axes, lengths, origin, normal)
+        crossings = knees + np.nan_to_num(reach)[:, None] * axes
+        out = poses
+        for k, foot in enumerate(feet):
+            hinge = np.flatnonzero(limits.child == foot)
+            if not hinge.size or not np.isfinite(reach[k]):
+                continue
+            crossing, sole = crossings[k], knees[k] + lengths[k] * axes[k]
+            if self._field.inside(np.column_stack([crossing, sole]), basis).any():
+                continue  # the depth sensor sees it: its points say where it is
+            if not seen_through(laser, origin, normal, crossing[:, None], ll.lift_margin_m)[0]:
+                continue
+            # a leg the laser sees within reach that the other shin does not stand on: the shin is beside
+            # its crossing, not above the plane (the leg sections' pull moves it there)
+            gap = np.linalg.norm(laser - crossing[:, None], axis=0)
+            others = [j for j in range(len(feet)) if j != k and np.isfinite(reach[j])]
+            taken = np.zeros(laser.shape[1], dtype=bool)
+            for j in others:
+                taken |= np.linalg.norm(laser - crossings[j][:, None], axis=0) <= ll.claim_m
+            if np.any((gap <= ll.max_distance_m) & ~taken):
+                continue
+            # ... and the other leg stands where the laser sees it: with both shins lifted nothing holds the
+            # body up (the ground contact pulls a folded leg's sole to the floor), and a track that had just
+            # found a person walking in from the side fell over and flew 4 m off
+            if not taken.any():
+                continue
+            if flexion(out, limits, int(hinge[0])) >= ll.lift_rad:
+                continue
+            out = out.copy() if out is poses else out
+            set_flexion(out, limits, int(hinge[0]), ll.lift_rad)
+            self.lifted += 1
+        return out
+
     def _leg_sections(self, pts: np.ndarray, m: Measurements, in_body: np.ndarray, start: np.ndarray) -> np.ndarray:
         """(C, 3) the leg sections (laser_legs.py) among the laser points of the body box `pts` (3, B), within
         `laser_legs.max_from_root_m` of the torso's origin at the start poses `start` (L, 4, 4)."""
