@@ -134,7 +134,12 @@ def _frame(body, truth, hide: str | None = None) -> Measurements:
         params = body.limb(hide).params[None, :]
         near = [surface_distances(p, truth[hide][None], params)[0] < 0.03 for p in depth]
         depth = depth[~np.array(near)]
-    laser = _laser_points(body, truth)
+    return _measurements(depth, _laser_points(body, truth))
+
+
+def _measurements(depth: np.ndarray, laser: np.ndarray) -> Measurements:
+    """Measurements of depth points (N, 3) from the camera at `CAMERA_XYZ` and laser points (K, 3) in the
+    scan plane at `LASER_XYZ`."""
     n, k = len(depth), len(laser)
     return Measurements(
         points_xyz=np.vstack([depth, laser]),

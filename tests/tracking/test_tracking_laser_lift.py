@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_tracking_laser_legs import LASER_XYZ, STEP_RAD, UP, _laser_points, _scan
+from test_tracking_laser_legs import LASER_XYZ, STEP_RAD, UP, _laser_points, _measurements, _scan
 from test_tracking_limb_search import _scene
 from tracking_synth import CAMERA_XYZ, facing_camera, pose_body
 
@@ -70,18 +70,7 @@ def _frame(body, truth) -> Measurements:
     if legs.size:
         bearing = lambda p: np.arctan2(p[:, 1] - LASER_XYZ[1], p[:, 0] - LASER_XYZ[0])  # noqa: E731
         wall = wall[np.min(np.abs(bearing(wall)[:, None] - bearing(legs)[None, :]), axis=1) > STEP_RAD]
-    laser = np.vstack([legs.reshape(-1, 3), wall])
-    n, k = len(depth), len(laser)
-    return Measurements(
-        points_xyz=np.vstack([depth, laser]),
-        point_weights=np.concatenate([np.ones(n), np.full(k, 4.0)]),
-        point_sensor=np.concatenate([np.zeros(n, np.int16), np.ones(k, np.int16)]),
-        sensor_names=("tof", "laser"),
-        counts={"tof": n, "laser": k},
-        sensor_limbs={"laser": ("l_lower_leg", "r_lower_leg")},
-        viewpoint_xyz=CAMERA_XYZ.copy(),
-        laser_plane_xyz=np.stack([LASER_XYZ, UP]),
-    )
+    return _measurements(depth, np.vstack([legs.reshape(-1, 3), wall]))
 
 
 def _track_swing(human, lift_rad: float) -> tuple[float, int]:
