@@ -30,10 +30,10 @@ import itertools
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-__all__ = ["assign_sections", "leg_sections", "plane_crossings"]
+__all__ = ["assign_sections", "leg_sections", "plane_basis", "plane_crossings"]
 
 
-def _plane_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def plane_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Two unit vectors (3,) spanning the plane with unit `normal` (3,)."""
     helper = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     u = np.cross(normal, helper)
@@ -60,7 +60,7 @@ def leg_sections(
     if points_fixed.shape[1] < max(min_points, 1):
         return np.zeros((0, 3))
     normal = normal / np.linalg.norm(normal)
-    u, v = _plane_basis(normal)
+    u, v = plane_basis(normal)
     rel = points_fixed.T - origin  # (K, 3)
     order = np.argsort(np.arctan2(rel @ v, rel @ u), kind="stable")
     p = points_fixed.T[order]

@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from voodoo_cli.tracking.joint_limits import HingeLimits, hinge_flexions, turn_hinges
+from voodoo_cli.tracking.laser_legs import plane_basis
 
 __all__ = ["flexion", "seen_through", "set_flexion"]
 
@@ -30,10 +31,7 @@ _BEAM_RAD = np.deg2rad(0.75)  # beams this close in bearing to a crossing look a
 
 def _plane_bearings(points_fixed: np.ndarray, origin: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Bearing (rad) and range (m) in the scan plane of points (3, N) from the scanner at `origin` (3,)."""
-    helper = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    u = np.cross(normal, helper)
-    u /= np.linalg.norm(u)
-    v = np.cross(normal, u)
+    u, v = plane_basis(normal)
     rel = points_fixed - origin[:, None]
     a, b = u @ rel, v @ rel
     return np.arctan2(b, a), np.hypot(a, b)
