@@ -80,3 +80,30 @@ def test_mask_shape_and_scale(settings):
 def test_rejects_bad_image(settings):
     with pytest.raises(ValueError, match=r"\(H, W, 3\) uint8"):
         detect_skin_blobs(np.zeros((10, 10), np.uint8), settings)
+
+
+def _small_hand(depth_m: float):
+    """A 640 x 480 image with one skin patch of about 96 pixels (a hand 4 m away) and its depth image."""
+    img = np.full((480, 640, 3), (40, 90, 160), np.uint8)
+    img[200:208, 300:312] = SKIN_RGB
+    return img, np.full((480, 640), depth_m)
+
+
+@pytest.mark.parametrize(("depth_m", "kept"), [(4.0, True), (2.0, False)])
+def test_a_small_blob_far_away_is_kept_by_the_area_it_covers(settings, depth_m, kept):
+    img, depth = _small_hand(depth_m)
+    assert settings.skin.min_area_px > 96 and settings.skin.min_area_cm2 > 0
+    blobs = detect_skin_blobs(img, settings, depth, focal_px=554.0)
+    # 96 px at 4 m with f = 554 px cover 50 cm2 (over the 35 cm2 floor); at 2 m, 12.5 cm2
+    assert len(blobs) == int(kept)
+    if kept:
+        assert blobs[0].depth_m == pytest.approx(depth_m)
+        assert np.hypot(blobs[0].centroid_uv[0] - 305.5, blobs[0].centroid_uv[1] - 203.5) < 1.0
+
+
+def test_the_area_rule_needs_depth_a_focal_length_and_the_setting(settings):
+    img, depth = _small_hand(4.0)
+    assert detect_skin_blobs(img, settings, depth) == []  # no focal length
+    assert detect_skin_blobs(img, settings, None, focal_px=554.0) == []  # no depth: the pixel floor alone
+    off = load_sensor_settings(overrides={"skin.min_area_cm2": 0})
+    assert detect_skin_blobs(img, off, depth, focal_px=554.0) == []

@@ -104,7 +104,8 @@ def frame_skin_blobs(frame: Frame, settings: SensorSettings, sensors: frozenset[
         depth_m = projected_depth_image(frame.depth, color, motion_m)
         lenient = dataclasses.replace(gate, drop_unknown=False)
         skin_settings = dataclasses.replace(skin_settings, depth_gate=lenient)
-    return detect_skin_blobs(color.image_rgb, skin_settings, depth_m)
+    K = np.asarray(color.intrinsics.K, dtype=np.float64)
+    return detect_skin_blobs(color.image_rgb, skin_settings, depth_m, focal_px=float(np.sqrt(K[0, 0] * K[1, 1])))
 
 
 def build_measurements(

@@ -106,7 +106,8 @@ class DepthGate:
 @dataclass(frozen=True)
 class SkinSettings:
     """Skin-colour segmentation (see `skin.detect_skin_blobs`). Kernel sizes in working-image pixels,
-    `min_area_px` in full-resolution pixels; `ycrcb_*` are [Y, Cr, Cb], inclusive."""
+    `min_area_px` in full-resolution pixels, `min_area_cm2` the area a smaller blob must cover at its depth
+    (0: off); `ycrcb_*` are [Y, Cr, Cb], inclusive."""
 
     enabled: bool
     max_width_px: int
@@ -118,6 +119,7 @@ class SkinSettings:
     max_area_fraction: float
     max_blobs: int
     depth_gate: DepthGate
+    min_area_cm2: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -170,7 +172,8 @@ class SensorSettings:
                 "enabled": s.enabled, "max_width_px": s.max_width_px,
                 "ycrcb_min": list(s.ycrcb_min), "ycrcb_max": list(s.ycrcb_max),
                 "open_kernel_px": s.open_kernel_px, "close_kernel_px": s.close_kernel_px,
-                "min_area_px": s.min_area_px, "max_area_fraction": s.max_area_fraction, "max_blobs": s.max_blobs,
+                "min_area_px": s.min_area_px, "min_area_cm2": s.min_area_cm2,
+                "max_area_fraction": s.max_area_fraction, "max_blobs": s.max_blobs,
                 "depth_gate": {
                     "enabled": s.depth_gate.enabled, "max_range_m": s.depth_gate.max_range_m,
                     "max_jump_m": s.depth_gate.max_jump_m, "drop_unknown": s.depth_gate.drop_unknown,
@@ -240,6 +243,7 @@ def _from_document(doc: dict[str, Any]) -> SensorSettings:
             open_kernel_px=int(s["open_kernel_px"]),
             close_kernel_px=int(s["close_kernel_px"]),
             min_area_px=float(s["min_area_px"]),
+            min_area_cm2=float(s.get("min_area_cm2", 0.0)),
             max_area_fraction=float(s["max_area_fraction"]),
             max_blobs=int(s["max_blobs"]),
             depth_gate=DepthGate(

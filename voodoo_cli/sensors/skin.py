@@ -19,6 +19,11 @@ from voodoo_cli.sensors.settings import DepthGate, SensorSettings, SkinSettings
 
 __all__ = ["SkinBlob", "chroma_crcb", "detect_skin_blobs", "skin_mask"]
 
+# The fewest full-resolution pixels of a region kept by its area in square centimetres (`min_area_cm2`):
+# the opening removes smaller specks of one or two working pixels, and a blob of fewer pixels has no
+# centre to speak of.
+_MIN_METRIC_BLOB_PX = 24.0
+
 
 @dataclass(frozen=True)
 class SkinBlob:
@@ -142,14 +147,18 @@ def _blob_depths(labels: np.ndarray, depth: np.ndarray, chosen_labels: np.ndarra
 
 
 def detect_skin_blobs(
-    image_rgb: np.ndarray, settings: SensorSettings | SkinSettings, depth_m: np.ndarray | None = None
+    image_rgb: np.ndarray, settings: SensorSettings | SkinSettings, depth_m: np.ndarray | None = None,
+    focal_px: float | None = None,
 ) -> list[SkinBlob]:
     """All skin-coloured candidate regions of `image_rgb` (H, W, 3) uint8 RGB, largest first.
 
     Regions smaller than `min_area_px` (full-resolution pixels) or larger than `max_area_fraction`
-    of the image are dropped; at most `max_blobs` are kept. A grey (mono) image has no chroma and
-    gives no blobs. `depth_m` (H, W) metres registered to the image (optional): see `skin_mask`.
-    """
+    of the image are dropped; at most `max_blobs` are kept. A smaller region is kept when it covers at
+    least `min_area_cm2` at its own depth (`focal_px`, the camera's focal length in full-resolution
+    pixels, and the gate's depth both given; at least `_MIN_METRIC_BLOB_PX` pixels): a hand 4 m away
+    covers 70-250 pixels of a 640-pixel-wide image. A grey (mono) image has no chroma and gives no
+    blobs. `depth_m` (H, W) metres registered to the image (optional): see `skin_mask`.
+    """  # fmt: skip
     import cv2
 
     skin = _skin_settings(settings)
@@ -163,7 +172,18 @@ def detect_skin_blobs(
         return []
     area_full = stats[1:, cv2.CC_STAT_AREA].astype(np.float64) * scale * scale
     image_area = float(image_rgb.shape[0] * image_rgb.shape[1])
-    ok = (area_full >= skin.min_area_px) & (area_full <= skin.max_area_fraction * image_area)
+    not_too_big = area_full <= skin.max_area_fraction * image_area
+    ok = (area_full >= skin.min_area_px) & not_too_big
+    depths = np.full(n_labels, np.nan)
+    if skin.min_area_cm2 > 0 and focal_px and small_depth is not None:
+        # the pixel floor is set for a person 2-3 m away; farther, a hand is as large in square
+        # centimetres but has fewer pixels: judge the smaller regions by the area they cover there
+        small = np.flatnonzero(~ok & (area_full >= _MIN_METRIC_BLOB_PX) & not_too_big)
+        if small.size:
+            depths[small + 1] = _blob_depths(labels, small_depth, small + 1, skin.depth_gate.min_known_fraction)
+            with np.errstate(invalid="ignore"):
+                covered_cm2 = area_full[small] * (depths[small + 1] / focal_px) ** 2 * 1e4
+            ok[small[covered_cm2 >= skin.min_area_cm2]] = True
     chosen = np.flatnonzero(ok)
     chosen = chosen[np.argsort(-area_full[chosen], kind="stable")][: skin.max_blobs]
     if chosen.size == 0:
@@ -175,7 +195,6 @@ def detect_skin_blobs(
         roi_labels = labels[y : y + h, x : x + w]
         mean_rgb[i + 1] = cv2.mean(work[y : y + h, x : x + w], mask=(roi_labels == i + 1).view(np.uint8))[:3]
     # Working pixel i covers full-resolution [i*scale, (i+1)*scale): its centre is (i + 0.5)*scale - 0.5.
-    depths = np.full(n_labels, np.nan)
     if small_depth is not None:
         depths[chosen + 1] = _blob_depths(labels, small_depth, chosen + 1, skin.depth_gate.min_known_fraction)
     centre_full = (centroids[1:] + 0.5) * scale - 0.5
