@@ -174,16 +174,19 @@ def detect_skin_blobs(
     image_area = float(image_rgb.shape[0] * image_rgb.shape[1])
     not_too_big = area_full <= skin.max_area_fraction * image_area
     ok = (area_full >= skin.min_area_px) & not_too_big
-    depths = np.full(n_labels, np.nan)
-    if skin.min_area_cm2 > 0 and focal_px and small_depth is not None:
-        # the pixel floor is set for a person 2-3 m away; farther, a hand is as large in square
-        # centimetres but has fewer pixels: judge the smaller regions by the area they cover there
-        small = np.flatnonzero(~ok & (area_full >= _MIN_METRIC_BLOB_PX) & not_too_big)
-        if small.size:
-            depths[small + 1] = _blob_depths(labels, small_depth, small + 1, skin.depth_gate.min_known_fraction)
-            with np.errstate(invalid="ignore"):
-                covered_cm2 = area_full[small] * (depths[small + 1] / focal_px) ** 2 * 1e4
-            ok[small[covered_cm2 >= skin.min_area_cm2]] = True
+    # the pixel floor is set for a person 2-3 m away; farther, a hand is as large in square centimetres
+    # but has fewer pixels: the smaller regions are judged by the area they cover at their depth
+    by_area = skin.min_area_cm2 > 0 and bool(focal_px) and small_depth is not None
+    small = ~ok & not_too_big & (area_full >= _MIN_METRIC_BLOB_PX) if by_area else np.zeros_like(ok)
+    depths = np.full(n_labels, np.nan)  # per label (0: background), the blobs' median depth
+    if small_depth is not None:
+        measured = np.flatnonzero(ok | small)  # every candidate's depth at once (one pass over the labels)
+        if measured.size:
+            depths[measured + 1] = _blob_depths(labels, small_depth, measured + 1, skin.depth_gate.min_known_fraction)
+    if by_area:
+        with np.errstate(invalid="ignore"):
+            covered_cm2 = area_full * (depths[1:] / focal_px) ** 2 * 1e4
+        ok |= small & (covered_cm2 >= skin.min_area_cm2)
     chosen = np.flatnonzero(ok)
     chosen = chosen[np.argsort(-area_full[chosen], kind="stable")][: skin.max_blobs]
     if chosen.size == 0:
@@ -195,8 +198,6 @@ def detect_skin_blobs(
         roi_labels = labels[y : y + h, x : x + w]
         mean_rgb[i + 1] = cv2.mean(work[y : y + h, x : x + w], mask=(roi_labels == i + 1).view(np.uint8))[:3]
     # Working pixel i covers full-resolution [i*scale, (i+1)*scale): its centre is (i + 0.5)*scale - 0.5.
-    if small_depth is not None:
-        depths[chosen + 1] = _blob_depths(labels, small_depth, chosen + 1, skin.depth_gate.min_known_fraction)
     centre_full = (centroids[1:] + 0.5) * scale - 0.5
     x0 = np.floor(stats[1:, cv2.CC_STAT_LEFT] * scale).astype(int)
     y0 = np.floor(stats[1:, cv2.CC_STAT_TOP] * scale).astype(int)
