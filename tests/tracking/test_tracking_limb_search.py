@@ -14,7 +14,14 @@ from tracking_synth import CAMERA_XYZ, facing_camera, measurements, pose_body, r
 from voodoo_cli.model import load_body_model
 from voodoo_cli.tracking import Tracker, load_settings
 from voodoo_cli.tracking.boxes import body_box_mask
-from voodoo_cli.tracking.limb_postures import CHAIN_POSTURES, chains, pose_arm, pose_chain, pose_chain_bend_kept
+from voodoo_cli.tracking.limb_postures import (
+    CHAIN_POSTURES,
+    chains,
+    pose_arm,
+    pose_chain,
+    pose_chain_along,
+    pose_chain_bend_kept,
+)
 from voodoo_cli.tracking.limb_search import chains_to_search, unexplained_points
 
 KNEE_HIGH = {"l_hip": np.array([-1.4, 0.0, 0.0]), "l_knee": np.array([1.3, 0.0, 0.0])}  # thigh about level
@@ -238,3 +245,47 @@ def test_surface_distances_match_the_closest_point_and_are_zero_inside(human, se
     assert gap / np.sqrt(1.0 + taper**2) - 1e-6 <= d <= gap + 1e-6
     axis = (limb2fixed[k] @ np.array([0.0, 0.0, length / 2, 1.0]))[:3]
     assert surface_distances(axis, limb2fixed, params)[k] == 0.0
+
+
+def _legs_swung_across(body, poses):
+    """(L, 4, 4) `poses` with each leg aimed at the other leg's knee and ankle (the legs crossed)."""
+    idx = body.limb_index()
+    knee = {s: poses[idx[f"{s}_lower_leg"], :3, 3] for s in "lr"}
+    ankle = {s: knee[s] + body.limb(f"{s}_lower_leg").length_m * poses[idx[f"{s}_lower_leg"], :3, 2] for s in "lr"}
+    out = poses
+    for side, other in (("l", "r"), ("r", "l")):
+        hip = poses[idx[f"{side}_upper_leg"], :3, 3]
+        u = (knee[other] - hip) / np.linalg.norm(knee[other] - hip)
+        new_knee = hip + body.limb(f"{side}_upper_leg").length_m * u
+        f = (ankle[other] - new_knee) / np.linalg.norm(ankle[other] - new_knee)
+        out = pose_chain_along(body, out, "leg", side, u, f)
+    return out
+
+
+def test_legs_fitted_crossed_are_uncrossed(human):
+    """A person standing with the feet apart, the model's legs crossed over each other (each on the other
+    leg's points: at 4 m the depth explains that as well, and bow-B with `--calibrate` stayed so for 108
+    frames, the knees 12-16 cm off): `_uncross_legs` swings each leg onto the other's knee and ankle and
+    the fit there is kept (knees and ankles within 3 cm). Legs as they should be are not crossed, and with
+    `search.uncross_m` 0 nothing is tried."""
+    apart = {"l_hip": np.array([0.15, 0.0, 0.0]), "r_hip": np.array([-0.15, 0.0, 0.0])}
+    truth = pose_body(human, facing_camera(2.6), apart)
+    tracker = Tracker(human, load_settings())
+    scene = measurements(_scene(human, truth))
+    assert tracker.track(0, scene).status == "tracking"
+    assert load_settings().search.uncross_m == 0.03
+    true_poses = _stack(human, truth)
+    crossed = _legs_swung_across(human, true_poses)
+    assert tracker._crossed_legs(true_poses) is None
+    assert tracker._crossed_legs(crossed) is not None
+    points = np.ascontiguousarray(scene.points_xyz.T)
+    weights = np.ones(points.shape[1])
+    fixed = tracker._uncross_legs(crossed, points, weights, scene, points, None)
+    assert tracker.uncrossed == 1
+    names = human.limb_names
+    fitted = human.joints_xyz({n: fixed[i] for i, n in enumerate(names)})
+    true_joints = human.joints_xyz(truth)
+    for joint in ("l_knee", "r_knee", "l_talocrural", "r_talocrural"):
+        assert np.linalg.norm(fitted[joint] - true_joints[joint]) < 0.03, joint
+    off = Tracker(human, load_settings(overrides={"search.uncross_m": 0.0}))
+    assert off._crossed_legs(crossed) is None

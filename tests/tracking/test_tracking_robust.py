@@ -104,18 +104,26 @@ def test_profile_walker_faces_the_way_it_walks(tmp_path):
     # (its joints are not yet close: profile walking is the tracker's weak case, see docs/tracker.md)
 
 
-def _walk_turns(human, path_xy, rate_hz=15.0, time_reversed=False, **heading):
+def _walk_turns(human, path_xy, rate_hz=15.0, time_reversed=False, spin_rad=None, **heading):
     """Frame indices where `Tracker._check_heading` turned a model facing +x whose root follows `path_xy`
-    (F, 2) m in the fixed frame (with `time_reversed`: the tracker is told the frames run backwards)."""
+    (F, 2) m in the fixed frame (with `time_reversed`: the tracker is told the frames run backwards; with
+    `spin_rad` (F,): the model is also turned by that angle about the vertical through its root)."""
     settings = load_settings()
     if heading:
         settings = dataclasses.replace(settings, heading=dataclasses.replace(settings.heading, **heading))
     tracker = Tracker(human, settings)
     tracker.time_reversed = time_reversed
     poses = np.stack([pose_body(human, facing_camera(2.5, yaw_rad=np.pi))[n] for n in human.limb_names])
+    root_xyz = poses[human.limb_names.index(human.root), :3, 3].copy()
     turned = []
     for i, (x, y) in enumerate(path_xy):
         moved = poses.copy()
+        if spin_rad is not None:
+            c, s = np.cos(spin_rad[i]), np.sin(spin_rad[i])
+            spin = np.eye(4)
+            spin[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+            spin[:3, 3] = root_xyz - spin[:3, :3] @ root_xyz
+            moved = spin @ moved
         moved[:, 0, 3] += x
         moved[:, 1, 3] += y
         out = tracker._check_heading(int(i * 1e9 / rate_hz), moved)
@@ -150,6 +158,20 @@ def test_in_reversed_time_a_walk_forwards_seems_backwards_and_is_not_turned(huma
     assert _walk_turns(human, seems_backwards) and not _walk_turns(human, seems_backwards, time_reversed=True)
     seems_forwards = -seems_backwards
     assert not _walk_turns(human, seems_forwards) and _walk_turns(human, seems_forwards, time_reversed=True)
+
+
+def test_a_person_spinning_while_moving_backwards_is_not_turned(human):
+    """A hop with a full turn (CMU 131_03) carries the root steadily one way while the person faces every
+    way in turn: in the frames where the model faces against the motion it seems to walk backwards, but a
+    model whose front swept 108 degrees over the check's window (`heading.max_turn_deg`, shipped 60) is no
+    walker going one way, and it is left as it is. With any turn allowed (0) the same frames turn it."""
+    t = np.arange(30) / 15.0
+    backwards = np.column_stack([-0.5 * t, np.zeros_like(t)])
+    spin = np.pi * t  # 180 degrees a second: facing +x at the start and again at the end
+    assert load_settings().heading.max_turn_deg == 60.0
+    assert not _walk_turns(human, backwards, spin_rad=spin)
+    assert _walk_turns(human, backwards, spin_rad=spin, max_turn_deg=0.0)
+    assert _walk_turns(human, backwards, spin_rad=np.zeros_like(t))
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3])

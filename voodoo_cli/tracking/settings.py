@@ -139,6 +139,8 @@ class Heading:
     face_frames: int = 0  # a face seen behind the model's back this many frames in a row turns it (0: off)
     # the root's horizontal displacement over the window at least this share of its path: a walk (0: any path)
     min_straightness: float = 0.0
+    # ... and the model's forward axis within this angle of its present one over the window (0: any turn)
+    max_turn_deg: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -185,6 +187,10 @@ class Search:
     # postures (`CHAIN_POSTURES` names) also started with the tracked bend of the lower limb under their upper
     # limb (`limb_postures.pose_chain_bend_kept`; empty: the postures only, as for a settings file from before)
     keep_bend: tuple[str, ...] = ()
+    # legs fitted with both the knees and the ankles crossed by this much are tried uncrossed (0: off) ...
+    uncross_m: float = 0.0
+    # ... and uncrossed unless that fit scores this much (relative) worse
+    uncross_margin: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "keep_bend", tuple(str(k) for k in self.keep_bend))

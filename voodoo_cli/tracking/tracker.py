@@ -150,7 +150,8 @@ class Tracker:
         cp = settings.closest_point
         # one-sided view: points are matched on the limbs' side facing the sensor (visible_side.py)
         self._viewpoint = np.array(cp.viewpoint_m) if cp.visible_side else None
-        self._track_xyz: list[tuple[int, np.ndarray]] = []  # (stamp_ns, root position) of the recent frames
+        # (stamp_ns, root position, the root's horizontal forward axis (3,)) of the recent frames
+        self._track_xyz: list[tuple[int, np.ndarray, np.ndarray]] = []
         self._backwards = 0  # frames in a row in which the person seemed to walk backwards
         # the frames come in reverse time order, their stamps mirrored (the refined start's backward pass,
         # pipeline_refine.py): a person walking forwards then seems to walk backwards (`_check_heading`)
@@ -170,6 +171,7 @@ class Tracker:
         self._good_ns: int | None = None  # stamp of the last frame that fitted (not bad)
         self.searched = 0  # limb chains searched again while tracking (`_search_limbs`), and those replaced
         self.replaced = 0
+        self.uncrossed = 0  # crossed legs uncrossed (`_uncross_legs`)
         self.lifted = 0  # shins lifted out of the scan plane where the laser saw through them (`_lift_shins`)
         self._proportions = ProportionTrials(settings.proportions, body)  # the legs' length (proportions.py)
         self._girth = GirthEstimate(settings.girth, body)  # the limbs' radii (girth.py)
@@ -409,6 +411,11 @@ class Tracker:
             searched = self._search_limbs(poses, fit_points, fit_weights, fit_measurements, points, scene)
             if searched is not poses:
                 poses = searched
+                support = self._support(points, poses, scene)
+        if status == "tracking" and not initialising and not rays_only:
+            uncrossed = self._uncross_legs(poses, fit_points, fit_weights, fit_measurements, points, scene)
+            if uncrossed is not poses:
+                poses = uncrossed
                 support = self._support(points, poses, scene)
         s_search = self.clock() - t_search
         if status == "tracking" and s.laser_legs.lift_rad > 0 and not rays_only:
@@ -813,6 +820,53 @@ class Tracker:
                 self.replaced += 1
         return poses
 
+    def _crossed_legs(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """The knees and ankles (2, 3) of the left and the right leg, fixed frame, when both the knees and
+        the ankles lie the wrong way round across the body (the left one `search.uncross_m` or more to the
+        right of the right one, along the trunk's left axis); else None (also with `search.uncross_m` 0)."""
+        gap = self.settings.search.uncross_m
+        legs = [self._chains.get(("leg", side)) for side in ("l", "r")]
+        if gap <= 0 or None in legs:
+            return None
+        lengths = self.tables.params[:, 4]
+        left_axis = (poses[self._root] @ np.linalg.inv(self.body.rest_limb2body()[self.body.root]))[:3, 1]
+        knees = np.array([poses[low, :3, 3] for _, low in legs])
+        ankles = np.array([poses[low, :3, 3] + lengths[low] * poses[low, :3, 2] for _, low in legs])
+        if (knees[0] - knees[1]) @ left_axis > -gap or (ankles[0] - ankles[1]) @ left_axis > -gap:
+            return None
+        return knees, ankles
+
+    def _uncross_legs(self, poses: np.ndarray, points: np.ndarray, weights: np.ndarray, measurements: Measurements,
+                      view_points: np.ndarray, background: np.ndarray | None) -> np.ndarray:
+        """Legs fitted crossed (`_crossed_legs`) are each swung onto the other's knee and ankle, fitted by
+        `search.steps` ICP steps and scored (`fit_score`, as `_search_limbs`); the uncrossed fit replaces the
+        poses (L, 4, 4) unless it scores `search.uncross_margin` (relative) worse."""
+        crossed = self._crossed_legs(poses)
+        if crossed is None:
+            return poses
+        knees, ankles = crossed
+        start = poses
+        thigh = self.tables.params[:, 4]
+        for side, other in (("l", 1), ("r", 0)):
+            upper, _ = self._chains[("leg", side)]
+            hip = poses[upper, :3, 3]
+            u = knees[other] - hip
+            u /= max(float(np.linalg.norm(u)), 1e-9)
+            f = ankles[other] - (hip + thigh[upper] * u)
+            f /= max(float(np.linalg.norm(f)), 1e-9)
+            start = pose_chain_along(self.body, start, "leg", side, u, f)
+        near = points[:, self._in_body_box(points, poses)]
+        stride = max(1, near.shape[1] // _SEARCH_CLUSTER_POINTS)
+        cluster = np.ascontiguousarray(near[:, ::stride])
+        view = ViewGrid(view_points, horizontal_basis(self.up_fixed), background)
+        score = self._score(cluster, view, poses)
+        ss = self.settings.search
+        fit, fit_score = self._fit_hypothesis(start, points, weights, measurements, cluster, view, ss.steps)
+        if fit_score.total_m > score.total_m * (1.0 + ss.uncross_margin):
+            return poses
+        self.uncrossed += 1
+        return fit
+
     def _free_hand_targets(self, poses: np.ndarray, measurements: Measurements) -> dict[str, list[np.ndarray]]:
         """Side -> the 3D points (3,) of the skin blobs (a "skin" ray with a measured range) that no feature
         holds at the poses (L, 4, 4), within reach of that side's shoulder (upper arm plus the hand point's
@@ -948,10 +1002,13 @@ class Tracker:
         h = self.settings.heading
         up = self.up_fixed
         root_xyz = poses[self._root, :3, 3]
-        self._track_xyz.append((stamp_ns, root_xyz.copy()))
+        fwd = poses[self._root, :3, 0] - (poses[self._root, :3, 0] @ up) * up
+        fwd /= max(np.linalg.norm(fwd), 1e-9)
+        self._track_xyz.append((stamp_ns, root_xyz.copy(), fwd))
         while self._track_xyz and stamp_ns - self._track_xyz[0][0] > _SUSTAINED_WINDOWS * h.window_s * 1e9:
             self._track_xyz.pop(0)
-        recent = [(t, p) for t, p in self._track_xyz if stamp_ns - t <= h.window_s * 1e9]
+        window = [entry for entry in self._track_xyz if stamp_ns - entry[0] <= h.window_s * 1e9]
+        recent = [(t, p) for t, p, _ in window]
         t0, p0 = recent[0]
         dt = (stamp_ns - t0) * 1e-9
         if dt < 0.5 * h.window_s or h.frames <= 0:
@@ -959,13 +1016,16 @@ class Tracker:
         v = (root_xyz - p0) / dt
         v -= (v @ up) * up
         speed = float(np.linalg.norm(v))
-        fwd = poses[self._root, :3, 0] - (poses[self._root, :3, 0] @ up) * up
-        fwd /= max(np.linalg.norm(fwd), 1e-9)
         # in reversed time the root's path runs against the walk: the model should face against it
         along = -(fwd @ v) if self.time_reversed else fwd @ v
         backwards = speed > h.min_speed_mps and along / speed < -h.min_cosine
         if backwards and h.min_straightness > 0:
             backwards = self._walked_straight(recent, v)
+        if backwards and h.max_turn_deg > 0:
+            # a model that turned over the window is no walker going one way: the hop's spin of CMU 131_03
+            # carried the root backwards while the model faced each way in turn, and the check turned a
+            # correctly tracked person round (cmu_hop-N frames 115-116: shoulders 30 cm off)
+            backwards = min(float(f @ fwd) for _, _, f in window) >= np.cos(np.deg2rad(h.max_turn_deg))
         self._backwards = self._backwards + 1 if backwards else 0
         if self._backwards < h.frames:
             return poses
@@ -1000,7 +1060,7 @@ class Tracker:
         picks = np.unique(np.rint(np.linspace(0, len(track) - 1, _PATH_CHORDS + 1)).astype(int))
         if displacement_m < h.min_straightness * path_m(track[picks]):
             return False
-        (t_long, p_long), (t_now, p_now) = self._track_xyz[0], self._track_xyz[-1]
+        (t_long, p_long, _), (t_now, p_now, _) = self._track_xyz[0], self._track_xyz[-1]
         span_s = (t_now - t_long) * 1e-9
         ahead_m = float((p_now - p_long) @ (v_mps / speed))
         return span_s >= 0.95 * _SUSTAINED_WINDOWS * h.window_s and ahead_m >= _SUSTAINED_SHARE * speed * span_s
