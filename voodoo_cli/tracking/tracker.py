@@ -752,9 +752,7 @@ class Tracker:
         ss = s.search
         if ss.min_unexplained <= 0:
             return poses
-        near = points[:, self._in_body_box(points, poses)]
-        stride = max(1, near.shape[1] // _SEARCH_CLUSTER_POINTS)
-        cluster = np.ascontiguousarray(near[:, ::stride])
+        cluster, stride = self._search_cluster(points, poses)
         tau = s.init.score_tau_m
         unexplained = unexplained_points(cluster, poses, self.tables.params, tau)
         todo = chains_to_search(unexplained, poses, self._chains, self._chain_reach, ss.min_unexplained,
@@ -820,10 +818,18 @@ class Tracker:
                 self.replaced += 1
         return poses
 
+    def _search_cluster(self, points: np.ndarray, poses: np.ndarray) -> tuple[np.ndarray, int]:
+        """The person's points (3, N) in the body box at the poses (L, 4, 4), evenly strided down to about
+        `_SEARCH_CLUSTER_POINTS` for scoring hypotheses, and the stride (each kept point stands for that many)."""
+        near = points[:, self._in_body_box(points, poses)]
+        stride = max(1, near.shape[1] // _SEARCH_CLUSTER_POINTS)
+        return np.ascontiguousarray(near[:, ::stride]), stride
+
     def _crossed_legs(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-        """The knees and ankles (2, 3) of the left and the right leg, fixed frame, when both the knees and
-        the ankles lie the wrong way round across the body (the left one `search.uncross_m` or more to the
-        right of the right one, along the trunk's left axis); else None (also with `search.uncross_m` 0)."""
+        """The knees and ankles (2, 3) of the left and the right leg (the lower legs' two ends), fixed
+        frame, when both the knees and the ankles lie the wrong way round across the body (the left one
+        `search.uncross_m` or more to the right of the right one, along the trunk's left axis); else None
+        (also with `search.uncross_m` 0)."""
         gap = self.settings.search.uncross_m
         legs = [self._chains.get(("leg", side)) for side in ("l", "r")]
         if gap <= 0 or None in legs:
@@ -846,18 +852,16 @@ class Tracker:
             return poses
         knees, ankles = crossed
         start = poses
-        thigh = self.tables.params[:, 4]
+        lengths = self.tables.params[:, 4]
         for side, other in (("l", 1), ("r", 0)):
             upper, _ = self._chains[("leg", side)]
             hip = poses[upper, :3, 3]
             u = knees[other] - hip
             u /= max(float(np.linalg.norm(u)), 1e-9)
-            f = ankles[other] - (hip + thigh[upper] * u)
+            f = ankles[other] - (hip + lengths[upper] * u)
             f /= max(float(np.linalg.norm(f)), 1e-9)
             start = pose_chain_along(self.body, start, "leg", side, u, f)
-        near = points[:, self._in_body_box(points, poses)]
-        stride = max(1, near.shape[1] // _SEARCH_CLUSTER_POINTS)
-        cluster = np.ascontiguousarray(near[:, ::stride])
+        cluster, _ = self._search_cluster(points, poses)
         view = ViewGrid(view_points, horizontal_basis(self.up_fixed), background)
         score = self._score(cluster, view, poses)
         ss = self.settings.search
