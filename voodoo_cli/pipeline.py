@@ -28,7 +28,7 @@ import traceback
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 from voodoo_cli.errors import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_OK, InputError, LogFormatError, VoodooError
 from voodoo_cli.pipeline_config import ALL_SENSORS, ResolvedRun, TrackOptions, header_roles, resolve
@@ -49,6 +49,9 @@ from voodoo_cli.pipeline_refine import (
     retrack,
     retrack_backward,
 )
+
+if TYPE_CHECKING:
+    from voodoo_cli.tracking import Tracker, TrackerSettings
 
 __all__ = [
     "LogReport",
@@ -372,6 +375,7 @@ def _track_resolved(
         raise InputError("no depth frames to track" + _window_text(options), path=log)
     truncated = bool(stopped) or any(getattr(p, "severity", "warning") == "error" for p in problems)
     warnings.extend(str(p) for p in problems)
+    warnings.extend(_out_of_view_warning(log, members[0].tracker, members[0].settings))
     warnings.extend(f"{error} (the outputs hold the frames read before it)" for error in stopped)
     return LogReport(
         log=str(log),
@@ -387,6 +391,20 @@ def _track_resolved(
         outputs=tuple(str(p) for p in paths.all()),
         warnings=tuple(dict.fromkeys(warnings)),
     )
+
+
+def _out_of_view_warning(log: Path, tracker: Tracker | None, settings: TrackerSettings) -> list[str]:
+    """Why frames stayed lost although the person was found: the start fitted, but less than
+    `init.min_in_view` of the model lay inside the depth sensor's view (a person close to the sensor, with
+    the head and the legs outside it, or at the view's edge). Without this a log of such frames reads
+    "0.0% tracked" and nothing more."""
+    n = 0 if tracker is None else tracker.starts_out_of_view
+    if not n:
+        return []
+    share = settings.loss.min_in_view if settings.init.min_in_view is None else settings.init.min_in_view
+    return [f"{log}: {n} frame{'s' if n != 1 else ''} left lost although a person was found: less than "
+            f"{share:.0%} of the fitted model lay in the depth sensor's view (the person partly outside it: "
+            f"close to the sensor, or at the view's edge; tracker.init.min_in_view)"]
 
 
 def _calibrate(

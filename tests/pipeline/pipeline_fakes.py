@@ -158,6 +158,7 @@ class FakeTracker:
         self.settings = settings
         self.frames = 0
         self.init_seen = []
+        self.starts_out_of_view = 0  # `Tracker`'s count of frames lost for a start mostly outside the view
 
     def track(self, stamp_ns, measurements, init=None):
         self.init_seen.append(init is not None)

@@ -142,3 +142,25 @@ def test_every_sample_log_tracks_with_no_other_argument_than_the_output(tmp_path
         assert all(set(f.joints_xyz) == set(poses.joint_names) for f in poses.frames)
         read_table_records(tmp_path / f"{log.stem}.timing.csv", "timing")
         read_table_records(tmp_path / f"{log.stem}.steps.csv", "steps")
+
+
+def test_a_person_too_close_to_start_on_is_reported(tmp_path):
+    """1.2 m from the simulated rig the ToF sees the person from the hips to the neck: the start fits but
+    less than half of the model lies in the view (`init.min_in_view`), so every frame stays lost. The run
+    still succeeds and writes its outputs, and says why in one warning line instead of a bare "0.0 %
+    tracked"; at the usual 2.8 m no such line."""
+    near = tmp_path / "near.mcap"
+    done = voodoo("simulate", "--motion", "wave", "--duration", "0.6", "--distance", "1.2", "-o", near)
+    assert done.returncode == 0, done.stderr
+    run = voodoo("track", near, "-o", tmp_path / "out", "--sensors", "tof")
+    assert run.returncode == 0, run.stderr
+    lines = [line for line in run.stderr.splitlines() if "left lost although a person was found" in line]
+    assert len(lines) == 1 and str(near) in lines[0] and "50%" in lines[0], run.stderr
+    assert "0.0% tracked" in run.stdout + run.stderr
+    assert (tmp_path / "out" / "near.poses.jsonl").exists()
+
+
+def test_no_out_of_view_warning_at_a_usual_distance(logs, tmp_path):
+    run = voodoo("track", logs["wave"], "-o", tmp_path / "out", "--sensors", "tof")
+    assert run.returncode == 0, run.stderr
+    assert "left lost although a person was found" not in run.stderr

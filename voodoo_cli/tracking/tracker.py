@@ -173,6 +173,8 @@ class Tracker:
         self.replaced = 0
         self.uncrossed = 0  # crossed legs uncrossed (`_uncross_legs`)
         self.lifted = 0  # shins lifted out of the scan plane where the laser saw through them (`_lift_shins`)
+        # frames left lost although a person was found and fitted: too little of the model in the depth view
+        self.starts_out_of_view = 0
         self._proportions = ProportionTrials(settings.proportions, body)  # the legs' length (proportions.py)
         self._girth = GirthEstimate(settings.girth, body)  # the limbs' radii (girth.py)
         bg = settings.background
@@ -658,8 +660,11 @@ class Tracker:
                                               0.0 if whole else _POSTURE_MARGIN)  # fmt: skip
         self.init_score = score
         start_in_view = s.loss.min_in_view if s.init.min_in_view is None else s.init.min_in_view
-        if (score.total_m > s.init.max_score_m or score.support < s.loss.min_support
-                or score.in_view < start_in_view):
+        if score.total_m > s.init.max_score_m or score.support < s.loss.min_support:
+            return None
+        if score.in_view < start_in_view:
+            if not (whole or recheck):  # the frame stays lost for it: the run's report says why
+                self.starts_out_of_view += 1
             return None
         self._provisional = person.at_view_edge
         self._provisional_scale = person.at_view_edge and rescale
