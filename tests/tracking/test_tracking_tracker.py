@@ -233,6 +233,27 @@ def test_automatic_initialisation_finds_the_person(human):
     assert np.mean(list(joint_errors(human, results[-1].limb2fixed, truth).values())) < 0.05
 
 
+def test_a_first_start_takes_the_cluster_the_body_fits_not_the_largest(human):
+    """A bookshelf-sized slab (1.8 m tall, 0.8 m wide) behind and beside the person holds more points than
+    the person: `find_person` ranks it first, and before the clusters were scored the track started on it.
+    The first start places the standing body on the largest clusters and keeps the one it fits best."""
+    from voodoo_cli.tracking.init import find_people, find_person
+
+    rng = np.random.default_rng(22)
+    truth = pose_body(human, facing_camera(3.0, -0.4), random_rotvecs(human, rng, scale=0.3))
+    sy, sz = np.meshgrid(np.arange(0.4, 1.2, 0.01), np.arange(0.0, 1.8, 0.01))
+    shelf = np.column_stack([np.full(sy.size, 4.2), sy.ravel(), sz.ravel()])
+    frames = [np.concatenate([_scene(human, truth, rng, clutter=False), shelf]) for _ in range(3)]
+    settings = load_settings()
+    largest = find_person(frames[0], np.array([0.0, 0.0, 1.0]), settings.init)
+    assert largest is not None and np.median(largest.points_xyz[:, 0]) > 4.0  # the shelf
+    assert len(find_people(frames[0], np.array([0.0, 0.0, 1.0]), settings.init, most=3)) == 2
+    tracker = Tracker(human, settings)
+    results = [tracker.track(i, measurements(p)) for i, p in enumerate(frames)]
+    assert [r.status for r in results] == ["tracking"] * 3
+    assert np.mean(list(joint_errors(human, results[-1].limb2fixed, truth).values())) < 0.05
+
+
 @pytest.mark.parametrize("trials, girth, settled", [(0, 0, [False, True, True, True]),
                                                      (4, 0, [False] * 4), (0, 12, [False] * 4)])
 def test_the_shape_settles_once_the_person_is_found_and_the_size_searches_decided(human, trials, girth, settled):

@@ -27,6 +27,7 @@ __all__ = [
     "Placement",
     "bend_forward",
     "estimate_floor",
+    "find_people",
     "find_person",
     "heading_hypotheses",
     "horizontal_basis",
@@ -99,15 +100,29 @@ def find_person(
     wins (else the largest). `field`: the sensor's field of view, when the caller has it (else it is
     found from the points).
     """
+    people = find_people(points_xyz, up, init, near_xyz, field, most=1)
+    return people[0] if people else None
+
+
+def find_people(
+    points_xyz: np.ndarray,
+    up: np.ndarray,
+    init: Init,
+    near_xyz: np.ndarray | None = None,
+    field: FieldOfView | None = None,
+    most: int = 1,
+) -> list[Person]:
+    """Up to `most` person-sized clusters among points (N, 3), best first as `find_person` ranks them
+    (nearest to `near_xyz`, else the largest); empty if none is found."""
     if len(points_xyz) < init.min_cluster_points:
-        return None
+        return []
     B = horizontal_basis(np.asarray(up, dtype=float))
     local = points_xyz @ B.T  # (N, 3): horizontal, horizontal, height
     floor, floor_seen = _floor_of(local)
     keep = (local[:, 2] > floor + init.floor_margin_m) & (np.hypot(local[:, 0], local[:, 1]) < init.max_range_m)
     pts, loc = points_xyz[keep], local[keep]
     if len(pts) < init.min_cluster_points:
-        return None
+        return []
     cell = np.floor((loc - loc.min(axis=0)) / init.voxel_m).astype(np.int64)
     grid = np.zeros(cell.max(axis=0) + 1, dtype=bool)
     grid[tuple(cell.T)] = True
@@ -116,7 +131,7 @@ def find_person(
     counts = np.bincount(point_label, minlength=n + 1)
     counts[0] = 0
     near = None if near_xyz is None else (np.asarray(near_xyz, dtype=float) @ B.T)[:2]
-    best, best_key = 0, None
+    ranked: list[tuple[float, int]] = []
     for lab in np.argsort(counts)[::-1][: min(n, 20)]:  # the 20 largest clusters, not the points
         if counts[lab] < init.min_cluster_points:
             break
@@ -127,19 +142,21 @@ def find_person(
         if not (_PERSON_SPAN[0] <= span <= _PERSON_SPAN[1] and top >= _PERSON_MIN_TOP and width <= _PERSON_WIDTH):
             continue
         key = -counts[lab] if near is None else np.linalg.norm(np.median(c[:, :2], axis=0) - near)
-        if best_key is None or key < best_key:
-            best, best_key = int(lab), key
-    if best_key is None:
-        return None
-    chosen = point_label == best
+        ranked.append((float(key), int(lab)))
+    if not ranked:
+        return []
     # the view's sides: the extreme azimuths of all points (walls fill a room's view); a 360-degree sensor
     # has none
     field = FieldOfView.of_points(points_xyz.T, B) if field is None else field
-    at_edge = field is not None and field.at_side(pts[chosen].T, B, _EDGE_RAD)
-    head = head_top(pts[chosen], B, None if field is None else np.asarray(field.origin_xyz),
-                    None if field is None else field.elevation_rad[1], init.top_edge_pixels,
-                    scene_xyz=points_xyz)  # fmt: skip
-    return Person(pts[chosen], floor, floor_seen, at_edge, head.height, head.cut)
+    people = []
+    for _, lab in sorted(ranked, key=lambda r: r[0])[: max(1, most)]:  # (stable: ties keep the size order)
+        chosen = point_label == lab
+        at_edge = field is not None and field.at_side(pts[chosen].T, B, _EDGE_RAD)
+        head = head_top(pts[chosen], B, None if field is None else np.asarray(field.origin_xyz),
+                        None if field is None else field.elevation_rad[1], init.top_edge_pixels,
+                        scene_xyz=points_xyz)  # fmt: skip
+        people.append(Person(pts[chosen], floor, floor_seen, at_edge, head.height, head.cut))
+    return people
 
 
 @dataclass(frozen=True)

@@ -32,6 +32,7 @@ from voodoo_cli.tracking.init import (
     Person,
     bend_forward,
     estimate_floor,
+    find_people,
     find_person,
     heading_hypotheses,
     horizontal_basis,
@@ -67,6 +68,9 @@ _SUSTAINED_WINDOWS, _SUSTAINED_SHARE = 2.0, 0.7  # ... and asks the walk to go o
 _HEADING_TIE = 0.03  # initialisation fits whose scores are within 3 % of the best are a tie (front / back)
 # a periodic check (`init.recheck_s`) replaces the track only by a fresh start scoring this much better
 _RECHECK_MARGIN = 0.05
+_FIRST_CANDIDATES = 3  # a first start may score this many of the largest person-sized clusters (`_likeliest_person`)
+_PLAIN_START_M = 0.06  # ... when the body fits the largest worse than this (init.max_score_m is 0.12)
+_OTHER_CLUSTER_MARGIN = 0.5  # ... and takes another only when it fits that one at most half as far off
 _FACE_AWAY_COSINE = -0.34  # the model's front more than 110 degrees away from the camera that sees the face
 # ... while tracking: more than 135 degrees. A person walking across the view shows the face in profile, and
 # a model 20 degrees off a true 90 was turned 180 degrees by the 110-degree rule (walk-N 76 -> 137 mm).
@@ -556,7 +560,11 @@ class Tracker:
         s = self.settings
         first = self._good_poses is None
         last_root = None if first else self._good_poses[self._root]
-        person = find_person(points.T, self.up_fixed, s.init, None if first else last_root[:3, 3], self._field)
+        if first:
+            people = find_people(points.T, self.up_fixed, s.init, None, self._field, most=_FIRST_CANDIDATES)
+            person = self._likeliest_person(people, points, weights, measurements)
+        else:
+            person = find_person(points.T, self.up_fixed, s.init, last_root[:3, 3], self._field)
         if person is None or (person.at_view_edge and (whole or recheck or not s.init.at_view_edge)):
             return None
         rescale = first or (whole and self._provisional_scale)
@@ -669,6 +677,44 @@ class Tracker:
         self._provisional = person.at_view_edge
         self._provisional_scale = person.at_view_edge and rescale
         return poses
+
+    def _likeliest_person(self, people: list[Person], points: np.ndarray, weights: np.ndarray,
+                          measurements: Measurements) -> Person | None:
+        """Of the person-sized clusters `people` (largest first), the largest, unless the standing body fits
+        it poorly (`_PLAIN_START_M`) and another clearly better (`_OTHER_CLUSTER_MARGIN`): the body placed
+        upright on each, facing the sensor and away from it, fitted by `init.hypothesis_steps` ICP steps and
+        scored (`_score`, against that cluster).
+
+        A first start has no last position to go by, and the largest cluster is not always the person:
+        from a ToF 0.95 m up and tilted 12 degrees down, a person 2.8 m away loses the head from the view,
+        and a bookshelf behind them (4135 points against 1940) was tracked instead, 2.9 m off in every
+        frame; the body scored 0.093 m on the shelf, 0.034 on the person. Only a poor fit looks further,
+        and only a clearly better one wins: a sparse, noisy cluster far away can score better than a
+        person seen close and cut by the view (bow-A of the matrix, 2 m: 0.058 m on the person, 0.043 on
+        something 5.6 m away, where the ToF's range noise is 5 cm)."""
+        if not people:
+            return None
+        s = self.settings
+        view = ViewGrid(points, horizontal_basis(self.up_fixed))
+
+        def fits(person: Person) -> float:
+            cluster = np.ascontiguousarray(person.points_xyz[:: max(1, len(person.points_xyz) // 600)].T)
+            totals = []
+            for yaw in (0.0, np.pi):
+                start = place_body(self.body, person.points_xyz, person.floor, self.up_fixed, s.init, yaw_rad=yaw,
+                                   floor_seen=person.floor_seen, scale=False, top=person.top).limb2fixed
+                totals.append(self._fit_hypothesis(start, points, weights, measurements, cluster, view,
+                                                   s.init.hypothesis_steps, self._init_settings)[1].total_m)
+            return min(totals)
+
+        if len(people) < 2:
+            return people[0]
+        largest_m = fits(people[0])
+        if largest_m <= _PLAIN_START_M:
+            return people[0]
+        others = [(fits(p), k) for k, p in enumerate(people[1:], start=1)]
+        best_m, best = min(others)
+        return people[best] if best_m < largest_m * (1.0 - _OTHER_CLUSTER_MARGIN) else people[0]
 
     def _keep_skin_tone(self, measurements: Measurements) -> Measurements:
         """`measurements` without the skin candidates off the person's skin tone (`SkinTone.keep`); notes the
