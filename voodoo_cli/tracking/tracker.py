@@ -689,9 +689,10 @@ class Tracker:
         from a ToF 0.95 m up and tilted 12 degrees down, a person 2.8 m away loses the head from the view,
         and a bookshelf behind them (4135 points against 1940) was tracked instead, 2.9 m off in every
         frame; the body scored 0.093 m on the shelf, 0.034 on the person. Only a poor fit looks further,
-        and only a clearly better one wins: a sparse, noisy cluster far away can score better than a
-        person seen close and cut by the view (bow-A of the matrix, 2 m: 0.058 m on the person, 0.043 on
-        something 5.6 m away, where the ToF's range noise is 5 cm)."""
+        and only a clearly better one no farther from the sensor wins: a sparse, noisy cluster far away
+        can score better than a person seen close and cut by the view (bow-A of the matrix, 2 m: 0.058 m
+        on the person, 0.043 on something 5.6 m away, where the ToF's range noise is 5 cm; cmu_walk_across-B,
+        the person walking in at the side of the view 2 m away, was started on a cluster 5.2 m away)."""
         if not people:
             return None
         s = self.settings
@@ -712,7 +713,13 @@ class Tracker:
         largest_m = fits(people[0])
         if largest_m <= _PLAIN_START_M:
             return people[0]
-        others = [(fits(p), k) for k, p in enumerate(people[1:], start=1)]
+        # only clusters no farther from the sensor than the largest: a far cluster's few, noisy points fit
+        # a standing body deceptively well (the score is truncated at init.score_tau_m)
+        sensor = np.zeros(3) if measurements.viewpoint_xyz is None else np.asarray(measurements.viewpoint_xyz, float)
+        reach = [float(np.linalg.norm(np.median(p.points_xyz, axis=0) - sensor)) for p in people]
+        others = [(fits(p), k) for k, p in enumerate(people[1:], start=1) if reach[k] <= reach[0]]
+        if not others:
+            return people[0]
         best_m, best = min(others)
         return people[best] if best_m < largest_m * (1.0 - _OTHER_CLUSTER_MARGIN) else people[0]
 
