@@ -114,6 +114,11 @@ def _has_rays(measurements: Measurements) -> bool:
     return len(measurements.ray_features) > 0
 
 
+def _scoring_cluster(person: Person) -> np.ndarray:
+    """The person's cluster points (3, K), evenly strided down to about 600 for scoring hypotheses."""
+    return np.ascontiguousarray(person.points_xyz[:: max(1, len(person.points_xyz) // 600)].T)
+
+
 class Tracker:
     """Tracks one body through a sequence of frames; state: the last poses, the body's current sizes.
 
@@ -577,11 +582,7 @@ class Tracker:
                                top_cut=person.top_cut)  # fmt: skip
         self._set_body(placement.body)
         yaws = list(heading_hypotheses(s.init))
-        starts = [
-            place_body(self.body, person.points_xyz, person.floor, self.up_fixed, s.init, yaw_rad=yaw,
-                       floor_seen=person.floor_seen, scale=False, top=person.top).limb2fixed
-            for yaw in yaws
-        ]  # fmt: skip
+        starts = [self._upright_start(person, yaw) for yaw in yaws]
         ref = 0.0  # prefer facing the sensor, or the last heading
         if not first:
             # the heading of a provisional track (started on part of the person) is a guess: prefer the last
@@ -589,9 +590,7 @@ class Tracker:
             heading_of = self._trusted_poses if self._provisional and self._trusted_poses is not None else None
             ref = self._yaw_of(last_root if heading_of is None else heading_of[self._root], placement.body2fixed)
             if len(yaws) > 1:
-                starts.append(place_body(self.body, person.points_xyz, person.floor, self.up_fixed, s.init,
-                                         yaw_rad=ref, floor_seen=person.floor_seen, scale=False,
-                                         top=person.top).limb2fixed)  # fmt: skip
+                starts.append(self._upright_start(person, ref))
             n_rest = len(starts)
             # the last good pose, and the last one of a track that saw the whole person, moved onto the cluster
             for good in {id(p): p for p in (self._good_poses, self._trusted_poses) if p is not None}.values():
@@ -605,7 +604,7 @@ class Tracker:
         if extra is not None:
             starts.append(extra)
         B = horizontal_basis(self.up_fixed)
-        cluster = np.ascontiguousarray(person.points_xyz[:: max(1, len(person.points_xyz) // 600)].T)
+        cluster = _scoring_cluster(person)
         view = ViewGrid(points, B)
         fitted, scores = [], []
 
@@ -699,14 +698,10 @@ class Tracker:
         view = ViewGrid(points, horizontal_basis(self.up_fixed))
 
         def fits(person: Person) -> float:
-            cluster = np.ascontiguousarray(person.points_xyz[:: max(1, len(person.points_xyz) // 600)].T)
-            totals = []
-            for yaw in (0.0, np.pi):
-                start = place_body(self.body, person.points_xyz, person.floor, self.up_fixed, s.init, yaw_rad=yaw,
-                                   floor_seen=person.floor_seen, scale=False, top=person.top).limb2fixed
-                totals.append(self._fit_hypothesis(start, points, weights, measurements, cluster, view,
-                                                   s.init.hypothesis_steps, self._init_settings)[1].total_m)
-            return min(totals)
+            cluster = _scoring_cluster(person)
+            return min(self._fit_hypothesis(self._upright_start(person, yaw), points, weights, measurements, cluster,
+                                            view, s.init.hypothesis_steps, self._init_settings)[1].total_m
+                       for yaw in (0.0, np.pi))  # fmt: skip
 
         if len(people) < 2:
             return people[0]
@@ -722,6 +717,11 @@ class Tracker:
             return people[0]
         best_m, best = min(others)
         return people[best] if best_m < largest_m * (1.0 - _OTHER_CLUSTER_MARGIN) else people[0]
+
+    def _upright_start(self, person: Person, yaw_rad: float) -> np.ndarray:
+        """The current body standing on the cluster of `person` at heading `yaw_rad`, unscaled: (L, 4, 4)."""
+        return place_body(self.body, person.points_xyz, person.floor, self.up_fixed, self.settings.init,
+                          yaw_rad=yaw_rad, floor_seen=person.floor_seen, scale=False, top=person.top).limb2fixed
 
     def _keep_skin_tone(self, measurements: Measurements) -> Measurements:
         """`measurements` without the skin candidates off the person's skin tone (`SkinTone.keep`); notes the
